@@ -1,0 +1,1 @@
+"""Calibration: robot-tracker frame identification, humerus digitizing, tool frames."""

@@ -1,0 +1,64 @@
+"""The ``humrep`` command line.
+
+Each stage registers its own subcommands (``register(subparsers)`` in ``<stage>/cli.py``); this
+module only wires them together and turns the package's errors into one line on stderr:
+exit code 2 for bad arguments or input, 1 for a result that is valid but negative (e.g. an
+infeasible mapping, an invalid program), 0 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from humrep_lab import __version__
+from humrep_lab.errors import HumrepError
+
+
+class UsageError(HumrepError):
+    """Bad command-line arguments (exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are a single line, raised instead of printed with usage."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full parser with every stage's subcommands."""
+    from humrep_lab.motion import cli as motion_cli
+    from humrep_lab.robot import cli as robot_cli
+
+    parser = _Parser(prog="humrep", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"humrep_lab {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    robot_cli.register(sub)
+    motion_cli.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script; returns the process exit code."""
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except HumrepError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # e.g. `humrep ... | head`
+        return 0
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Mapping a humerus trajectory to robot joint space (placement + tool-frame optimization)."""

@@ -1,0 +1,1 @@
+"""Motion programs: subsampling, segment timing, controller-facing MotionProgram."""

@@ -1,0 +1,1 @@
+"""Recording: MCAP schemas, crash-safe writer, reader, replay, rerun logging."""

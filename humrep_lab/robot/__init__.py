@@ -1,0 +1,1 @@
+"""FANUC M-20iA model: bundled URDF, vectorized FK/Jacobians, analytic OPW IK, limits."""

@@ -1,0 +1,1 @@
+"""Session engine: steps, state, resume, session store, protocols."""

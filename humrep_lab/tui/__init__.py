@@ -1,0 +1,1 @@
+"""Textual operator interface (talks only to humrep_lab.session)."""

@@ -1,0 +1,1 @@
+"""Verification: alignment, filtering, differentiation, metrics, kinetics, reports."""

@@ -1,0 +1,1 @@
+"""Instrument drivers and simulators (FANUC controller, Optotrak tracker)."""

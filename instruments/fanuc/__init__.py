@@ -1,0 +1,1 @@
+"""FANUC R-30iA/iB controller: .LS programs, FTP, KAREL socket, simulated controller."""

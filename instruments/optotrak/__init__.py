@@ -1,0 +1,1 @@
+"""NDI Optotrak: OAPI binding, rigid bodies, simulated tracker, serial trigger box."""

@@ -1,0 +1,25 @@
+"""Shared fixtures: paths to the real recorded data and a seeded random generator."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+REALDATA = REPO.parent / "shared" / "realdata"
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A fixed-seed generator (tests are deterministic)."""
+    return np.random.default_rng(20201118)
+
+
+@pytest.fixture(scope="session")
+def realdata() -> Path:
+    """The shared real-data folder (../shared/realdata); tests needing it skip when absent."""
+    if not REALDATA.is_dir():
+        pytest.skip(f"real data not found at {REALDATA}")
+    return REALDATA
