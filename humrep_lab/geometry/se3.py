@@ -126,7 +126,7 @@ def pose_difference(T_a: ArrayLike, T_b: ArrayLike) -> Array:
 
 
 def extrinsic_difference(T_start: ArrayLike, T_stop: ArrayLike) -> Array:
-    """The reference pipeline's extrinsic difference ``[p_stop - p_start, rotvec(R_stop R_start^T)]``.
+    """Reference-pipeline pose difference ``[p_stop - p_start, rotvec(R_stop R_start^T)]``.
 
     Position and rotation are both expressed in the common (outer) frame: this is the error the
     reference C++ code paired with the world-aligned Jacobian (seed_pipeline.md §0).
