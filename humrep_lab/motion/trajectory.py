@@ -4,6 +4,10 @@ All quantities are SI: times in s, positions in m. ``T_lab_humerus[i]`` is the p
 humerus frame (origin at the glenohumeral centre, z along the shaft pointing proximally, ISB
 Y_h) in the motion-capture lab frame at ``times[i]``. ``T_lab_thorax`` is optional; when a source
 gives only the thorax orientation its translation column is NaN.
+
+The lab frame is **z-up**: gravity points along -z of the lab. Readers of y-up sources (CMU/HDM05
+ASF/AMC) rotate their data into this convention, so that later stages (placement about the
+gravity axis, kinetics) can rely on it.
 """
 
 from __future__ import annotations
