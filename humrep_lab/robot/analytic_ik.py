@@ -156,22 +156,58 @@ def _opw_branches(model: RobotModel, T_root_tool: Array, tol: SingularityToleran
     return th, singular
 
 
+def _principal_solutions(model: RobotModel, T_base_tool0: ArrayLike,
+                         tol: SingularityTolerances | None
+                         ) -> tuple[list[Array], NDArray[np.bool_], NDArray[np.bool_]]:
+    """URDF joints per joint (broadcastable to (N, 2, 2, 2)) at turn 0, singular and
+    unreachable masks (N, 2, 2, 2)."""
+    T = check_poses(T_base_tool0, "T_base_tool0").reshape(-1, 4, 4)
+    T_root_tool = inv(model.chain.T_base_root) @ T
+    th, singular = _opw_branches(model, T_root_tool, tol or SingularityTolerances())
+    q = [_wrap((th[k] + off) * sgn) for k, (off, sgn) in
+         enumerate(zip(model.opw.offsets, model.opw.signs, strict=True))]
+    q[2] = q[1] + _wrap(q[2] - q[1])                                # FANUC J3 in (-π, π]
+    unreachable = np.broadcast_to(np.isnan(sum(q)), singular.shape)
+    return q, singular, unreachable
+
+
+@dataclass(frozen=True)
+class BranchSolutions:
+    """The 8 branches of N poses at turn 0 (principal angles), without limit checks.
+
+    ``q`` (N, 8, 6) URDF rad (NaN where unreachable), ``unreachable`` and ``singular`` (N, 8).
+    This is what trajectory mapping needs: it unwraps turns over time itself.
+    """
+
+    q: Array
+    unreachable: NDArray[np.bool_]
+    singular: NDArray[np.bool_]
+
+
+def ik_branches(model: RobotModel, T_base_tool0: ArrayLike,
+                tol: SingularityTolerances | None = None) -> BranchSolutions:
+    """The 8 analytic branches of ``T_base_tool0`` (N, 4, 4), branch = 4·wrist + 2·shoulder +
+    elbow (the same numbering as :func:`ik`)."""
+    q, singular, unreachable = _principal_solutions(model, T_base_tool0, tol)
+    n = len(singular)
+    out = np.empty((n, 2, 2, 2, 6))
+    for k in range(6):
+        out[..., k] = q[k]
+    out[unreachable] = np.nan
+    return BranchSolutions(q=out.reshape(n, N_BRANCHES, 6),
+                           unreachable=unreachable.reshape(n, N_BRANCHES).copy(),
+                           singular=singular.reshape(n, N_BRANCHES).copy())
+
+
 def ik(model: RobotModel, T_base_tool0: ArrayLike,
        tol: SingularityTolerances | None = None) -> IKSolutions:
     """Every analytic solution of ``T_base_tool0`` (N, 4, 4) or (4, 4) → :class:`IKSolutions`.
 
     A single (4, 4) pose gives N = 1. Unreachable slots hold NaN joints.
     """
-    T = check_poses(T_base_tool0, "T_base_tool0")
-    T = T.reshape(-1, 4, 4)
-    tol = tol or SingularityTolerances()
-    T_root_tool = inv(model.chain.T_base_root) @ T
-    th, singular = _opw_branches(model, T_root_tool, tol)
-    n = len(T)
+    q, singular, unreachable = _principal_solutions(model, T_base_tool0, tol)
+    n = len(singular)
     shape = (n, 2, 2, 2)
-    q = [_wrap((th[k] + off) * sgn) for k, (off, sgn) in
-         enumerate(zip(model.opw.offsets, model.opw.signs, strict=True))]
-    q[2] = q[1] + _wrap(q[2] - q[1])                                # FANUC J3 in (-π, π]
     j3 = q[2] - q[1]
     j3_alt = np.where(j3 > 0, j3 - 2 * np.pi, j3 + 2 * np.pi)
     q4_alt = np.where(q[3] > 0, q[3] - 2 * np.pi, q[3] + 2 * np.pi)
@@ -193,7 +229,6 @@ def ik(model: RobotModel, T_base_tool0: ArrayLike,
     key = np.where(ok_base, key, 0)
 
     # Assemble (N, 64, 6) in one gather from [q1..q6, q3_alt, q4_alt, q6_alt] per branch
-    unreachable = np.broadcast_to(np.isnan(sum(q)), shape)          # (N, 2, 2, 2)
     cols = np.empty((*shape, 9))
     for k, v in enumerate((*q, q[1] + j3_alt, q4_alt, q6_alt)):
         cols[..., k] = v

@@ -184,3 +184,13 @@ def test_single_pose_and_empty_stack_shapes():
     assert empty.q.shape == (0, N_SLOTS, 6) and empty.status.shape == (0, N_SLOTS)
     with pytest.raises(ValueError, match=r"T_base_tool0: expected \(\.\.\., 4, 4\)"):
         ik(MODEL, np.eye(3))
+
+
+def test_ik_branches_are_the_turn_zero_slots(sampled):
+    from humrep_lab.robot.analytic_ik import ik_branches
+
+    _, T, sol = sampled
+    br = ik_branches(MODEL, T[:500])
+    np.testing.assert_array_equal(br.q, sol.q[:500, ::8])
+    np.testing.assert_array_equal(br.unreachable, (sol.status[:500, ::8] & UNREACHABLE) != 0)
+    np.testing.assert_array_equal(br.singular, (sol.status[:500, ::8] & SINGULAR) != 0)
