@@ -8,10 +8,31 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import secrets
+import stat
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
+
+
+def _create_temp(path: Path, suffix: str) -> tuple[int, str]:
+    """Create a new file beside ``path``; return its descriptor (read/write) and name.
+
+    Unlike ``tempfile.mkstemp`` (always mode 0600, which would leave every result unreadable to
+    the rest of the lab once renamed), the file gets the permissions ``open(path, "w")`` would
+    give it: an existing file's mode, else 0666 minus the umask.
+    """
+    flags = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    for _ in range(100):
+        tmp = str(path.parent / f".{path.name}.{secrets.token_hex(6)}{suffix}")
+        try:
+            fd = os.open(tmp, flags, 0o666)
+        except FileExistsError:
+            continue
+        with contextlib.suppress(FileNotFoundError):
+            os.chmod(tmp, stat.S_IMODE(os.stat(path).st_mode))
+        return fd, tmp
+    raise FileExistsError(f"{path}: could not create a temporary file beside it")
 
 
 @contextlib.contextmanager
@@ -27,7 +48,7 @@ def atomic_write(path: str | Path, mode: str = "w", **open_kwargs: object) -> It
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = _create_temp(path, ".tmp")
     try:
         with os.fdopen(fd, mode, **open_kwargs) as f:  # type: ignore[call-overload]
             yield f
@@ -46,7 +67,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     renamed to ``path`` when the block succeeds and removed otherwise."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    fd, tmp = _create_temp(path, path.suffix)
     os.close(fd)
     try:
         yield Path(tmp)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from humrep_lab.geometry.so3 import exp_so3, log_so3, skew
+from humrep_lab.geometry.so3 import _check_vectors, check_rotations, exp_so3, log_so3, skew
 
 Array = NDArray[np.float64]
 
@@ -30,8 +30,8 @@ def check_poses(T: ArrayLike, name: str = "T", *, stack: bool = False) -> Array:
 
 def make_pose(R: ArrayLike, p: ArrayLike) -> Array:
     """Homogeneous poses from rotations (..., 3, 3) and translations (..., 3), broadcast."""
-    R = np.asarray(R, dtype=float)
-    p = np.asarray(p, dtype=float)
+    R = check_rotations(R, "R")
+    p = _check_vectors(p, "p")
     lead = np.broadcast_shapes(R.shape[:-2], p.shape[:-1])
     T = np.zeros((*lead, 4, 4))
     T[..., :3, :3] = R
@@ -82,7 +82,8 @@ def _left_jacobian_terms(theta2: Array) -> tuple[Array, Array]:
     theta = np.sqrt(theta2)
     small = theta < 1e-4
     t = np.where(small, 1.0, theta)
-    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(t)) / (t * t))
+    # (1 - cos t) / t^2 written as 2 sin^2(t/2) / t^2: no cancellation just above the series
+    b = np.where(small, 0.5 - theta2 / 24.0, 0.5 * (np.sin(0.5 * t) / (0.5 * t)) ** 2)
     c = np.where(small, 1.0 / 6.0 - theta2 / 120.0, (t - np.sin(t)) / (t * t * t))
     return b, c
 
@@ -122,7 +123,7 @@ def pose_difference(T_a: ArrayLike, T_b: ArrayLike) -> Array:
 
     Zero iff the poses are equal; ``w`` is the rotation from a to b in a's axes.
     """
-    return log_se3(inv(T_a) @ check_poses(T_b, "T_b"))
+    return log_se3(inv(check_poses(T_a, "T_a")) @ check_poses(T_b, "T_b"))
 
 
 def extrinsic_difference(T_start: ArrayLike, T_stop: ArrayLike) -> Array:

@@ -92,9 +92,10 @@ def exp_so3(w: ArrayLike) -> Array:
 def log_so3(R: ArrayLike) -> Array:
     """Rotation vectors (angle in [0, pi]) from rotation matrices: (..., 3, 3) -> (..., 3).
 
-    Near pi the axis is taken from the symmetric part ``(R + R^T) / 2 = c I + (1 - c) a a^T``
-    (its largest column),
-    with its sign fixed by the skew part, which keeps full precision where ``sin`` vanishes.
+    Past pi/2 the axis is taken from the symmetric part ``(R + R^T) / 2 = c I + (1 - c) a a^T``
+    (its largest column), with its sign fixed by the skew part, which keeps full precision
+    where ``sin`` vanishes (``theta / sin`` alone loses ~eps / (pi - theta), e.g. 1e-13 at
+    pi - 1e-3).
     """
     R = check_rotations(R)
     tr = np.einsum("...ii->...", R)
@@ -108,7 +109,7 @@ def log_so3(R: ArrayLike) -> Array:
     scale = np.where(small, 1.0 + theta**2 / 6.0 + 7.0 * theta**4 / 360.0,
                      theta / np.where(sin_t > 0, sin_t, 1.0))
     out[...] = scale[..., None] * v
-    near_pi = theta > np.pi - 1e-3
+    near_pi = theta > np.pi / 2  # the symmetric part is well conditioned for cos(theta) < 0
     if np.any(near_pi):
         Rp = R[near_pi]
         B = 0.5 * (Rp + np.swapaxes(Rp, -1, -2))        # = c I + (1-c) a a^T, c = cos(theta)
@@ -131,7 +132,8 @@ def average_rotations(R: ArrayLike, weights: ArrayLike | None = None) -> Array:
 
     The weighted sum of matrices is projected back onto SO(3) by SVD (the rotation closest in
     Frobenius norm), which is the maximum-likelihood mean for isotropic noise and needs no
-    iteration. NaN rotations are ignored.
+    iteration. NaN rotations are ignored; where no rotation has positive weight (all NaN),
+    the mean is NaN.
     """
     R = check_rotations(R)
     if R.ndim < 3 or R.shape[-3] == 0:
@@ -144,4 +146,6 @@ def average_rotations(R: ArrayLike, weights: ArrayLike | None = None) -> Array:
     U, _, Vt = np.linalg.svd(M)
     d = np.sign(np.linalg.det(U @ Vt))
     U[..., :, 2] *= d[..., None]
-    return U @ Vt
+    mean = U @ Vt
+    mean[~(w.sum(axis=-1) > 0)] = np.nan  # nothing to average: a dropped frame stays dropped
+    return mean

@@ -67,7 +67,7 @@ class Trajectory:
             object.__setattr__(self, "T_lab_thorax", thorax)
         if self.side not in (None, "right", "left"):
             raise ValueError(f"side: expected 'right', 'left' or None, got {self.side!r}")
-        if self.humerus_length is not None and not (self.humerus_length > 0):
+        if self.humerus_length is not None and not (0 < self.humerus_length < np.inf):
             raise ValueError(f"humerus_length: expected > 0 m, got {self.humerus_length!r}")
         object.__setattr__(
             self, "events", {str(k): tuple(float(t) for t in v) for k, v in self.events.items()})

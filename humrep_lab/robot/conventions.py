@@ -24,8 +24,8 @@ def _as_joints(q: ArrayLike, name: str) -> Array:
 def urdf_to_fanuc(q_urdf: ArrayLike) -> Array:
     """FANUC-convention joints (..., 6) from URDF joints (positions, velocities or accelerations).
 
-    >>> urdf_to_fanuc([0.0, 0.2, -0.1, 0.0, 0.0, 0.0])[2]
-    -0.30000000000000004
+    >>> urdf_to_fanuc([0.0, 0.2, -0.1, 0.0, 0.0, 0.0]).round(12).tolist()
+    [0.0, 0.2, -0.3, 0.0, 0.0, 0.0]
     """
     q = _as_joints(q_urdf, "q_urdf")
     q[..., 2] -= q[..., 1]
