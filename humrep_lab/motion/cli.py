@@ -1,11 +1,330 @@
-"""``humrep motion ...`` subcommands (info, convert, plot)."""
+"""``humrep motion ...`` subcommands (info, convert, plot).
+
+``info FILE`` prints frames, rate, duration, activity and the ranges of humerus elevation,
+linear speed (m/s) and angular speed (deg/s); ``--json`` prints one JSON object instead.
+``convert FILE --out OUT`` writes ``.smoothFrames.txt``, ``.csv`` or ``.parquet`` (by the
+extension of OUT) after, in this order: **window** (``--start/--end`` in s, else the activity's
+event window) → **resample** (``--rate``) → **smooth** (``--smooth``, Gaussian 15/10/7 of the
+activity settings) → **augment** (``--augment N`` frames of ramp per side; ``--augment`` alone
+uses the activity's default, 30 for JO and 10 for IR). The operations, their settings and the
+package version are recorded in the output's metadata where the format has any (Parquet, CSV).
+``plot FILE --out PNG`` draws pose, velocity and acceleration over time.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from humrep_lab import __version__
+from humrep_lab.errors import InputFormatError
+from humrep_lab.motion.activities import (
+    activity_of,
+    activity_window,
+    parse_activity,
+    settings_for,
+    window,
+    window_frames,
+)
+from humrep_lab.motion.trajectory import Trajectory
+
+AUTO = -1   # ``--augment`` without a value: the activity's default ramp length
+PROVENANCE_KEY = "humrep_provenance"   # Parquet schema-metadata key / CSV comment key
+
+
+# -- the conversion pipeline (pure; also used by the benchmark) ---------------------------------
+@dataclass(frozen=True)
+class ConvertSettings:
+    """What ``humrep motion convert`` does, in order: window → resample → smooth → augment.
+
+    ``start_s``/``end_s`` (s, trajectory clock) override the activity's event window;
+    ``activity`` overrides the one in the trajectory's metadata; ``rate_hz`` resamples
+    (``None``: keep); ``augment`` is ramp frames per side (0: none, ``AUTO``: the activity's).
+    """
+
+    start_s: float | None = None
+    end_s: float | None = None
+    activity: str | None = None
+    rate_hz: float | None = None
+    smooth: bool = False
+    augment: int = 0
+
+
+def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, dict[str, Any]]:
+    """Apply ``settings`` to ``traj``; returns the result and a provenance record (JSON-able)."""
+    from humrep_lab.motion.augmentation import augment
+    from humrep_lab.motion.kinematics import resample
+    from humrep_lab.motion.smoothing import smooth_gaussian
+
+    ops: list[dict[str, Any]] = []
+    if settings.activity is not None:
+        act = parse_activity(settings.activity)
+        traj = traj.replace(activity=settings.activity)
+    else:
+        act = activity_of(traj)
+    act_settings = settings_for(act)
+
+    if settings.start_s is not None or settings.end_s is not None:
+        traj = window(traj, settings.start_s, settings.end_s)
+        ops.append({"op": "window", "start_s": settings.start_s, "end_s": settings.end_s,
+                    "frames": len(traj)})
+    else:
+        start, end = activity_window(traj, act)
+        if (start, end) != (0, len(traj)):
+            traj = window_frames(traj, start, end)
+            ops.append({"op": "activity_window", "activity": act.value,
+                        "margin_frames": act_settings.margin_frames, "frames": len(traj)})
+
+    if settings.rate_hz is not None:
+        rate = settings.rate_hz
+        if not (math.isfinite(rate) and rate > 0):
+            raise InputFormatError(f"{rate!r}", field="--rate", expected="a rate > 0 Hz")
+        traj = resample(traj, rate)
+        ops.append({"op": "resample", "rate_hz": rate, "method": "linear position, slerp",
+                    "frames": len(traj)})
+
+    n_aug = act_settings.augment_frames if settings.augment == AUTO else settings.augment
+    if n_aug < 0:
+        raise InputFormatError(f"{settings.augment!r}", field="--augment",
+                               expected="a number of frames >= 0")
+    if settings.augment == AUTO and n_aug == 0:
+        raise InputFormatError(
+            f"activity {act.value} has no default ramp length", field="--augment",
+            expected="an explicit number of frames (e.g. --augment 30)")
+
+    if settings.smooth:
+        # before a ramp the ends must keep their velocity: odd-reflection padding
+        pad_mode = "odd" if n_aug > 0 else act_settings.pad_mode
+        traj = smooth_gaussian(traj, act_settings.gauss_window, act_settings.pad_length,
+                               act_settings.pad_removal, pad_mode)
+        ops.append({"op": "smooth", "method": "gaussian",
+                    "window": act_settings.gauss_window, "sigma": act_settings.gauss_window / 5,
+                    "pad_length": act_settings.pad_length,
+                    "pad_removal": act_settings.pad_removal, "pad_mode": pad_mode,
+                    "frames": len(traj)})
+
+    if n_aug > 0:
+        traj = augment(traj, n_aug)
+        ops.append({"op": "augment", "frames_per_side": n_aug, "profile": "cubic velocity",
+                    "frames": len(traj)})
+
+    provenance = {"humrep_lab_version": __version__, "command": "humrep motion convert",
+                  "activity": act.value, "settings": asdict(settings), "operations": ops}
+    return traj, provenance
+
+
+# -- helpers -------------------------------------------------------------------------------
+def _read(path: str, side: str | None) -> Trajectory:
+    from humrep_lab.motion.io import read_trajectory
+
+    p = Path(path)
+    if not p.exists():
+        raise InputFormatError("no such file", path=p)
+    if p.is_dir():
+        raise InputFormatError("is a directory, expected a motion file", path=p)
+    return read_trajectory(p, side=side)
+
+
+def _write(traj: Trajectory, out: Path, provenance: Mapping[str, Any]) -> str:
+    """Write ``traj`` to ``out``; returns where the provenance went ("" if nowhere)."""
+    from humrep_lab.motion.io import write_trajectory
+
+    write_trajectory(traj, out, metadata={PROVENANCE_KEY: json.dumps(provenance)})
+    name = out.name.lower()
+    if name.endswith(".parquet"):
+        return f"Parquet schema metadata {PROVENANCE_KEY!r}"
+    if name.endswith(".csv"):
+        return f"CSV comment '# {PROVENANCE_KEY}: ...'"
+    return ""
+
+
+def _range(x: np.ndarray, scale: float = 1.0) -> list[float] | None:
+    x = np.asarray(x, dtype=float)
+    if x.size == 0 or not np.isfinite(x).any():
+        return None
+    return [float(np.nanmin(x) * scale), float(np.nanmax(x) * scale)]
+
+
+def summarize(traj: Trajectory) -> dict[str, Any]:
+    """The ``info`` record of a trajectory (JSON-able; unknown values are ``None``)."""
+    from humrep_lab.motion.kinematics import humerus_elevation, kinematics
+
+    act = activity_of(traj)
+    finite = np.isfinite(traj.T_lab_humerus).all(axis=(1, 2))
+    speed = angular = None
+    note = None
+    if finite.all() and len(traj) >= 3:
+        kin = kinematics(traj)
+        speed = _range(kin.speed)
+        angular = _range(kin.angular_speed, 180.0 / math.pi)
+    elif not finite.all():
+        note = "speeds not computed: NaN frames (gap-fill first)"
+    else:
+        note = "speeds not computed: fewer than 3 frames"
+    rate = traj.rate
+    return {
+        "file": traj.source or None,
+        "frames": len(traj),
+        "nan_frames": int((~finite).sum()),
+        "rate_hz": rate if math.isfinite(rate) else None,
+        "duration_s": traj.duration,
+        "start_s": float(traj.times[0]) if len(traj) else None,
+        "side": traj.side,
+        "activity": act.value,
+        "activity_name": act.description,
+        "activity_label": traj.activity or None,
+        "thorax": traj.T_lab_thorax is not None,
+        "elevation_reference": "thorax" if traj.T_lab_thorax is not None else "lab vertical",
+        "elevation_deg": _range(humerus_elevation(traj), 180.0 / math.pi),
+        "speed_m_s": speed,
+        "angular_speed_deg_s": angular,
+        "events": {k: list(v) for k, v in traj.events.items()},
+        "note": note,
+    }
+
+
+def _fmt_range(r: list[float] | None, unit: str, digits: int) -> str:
+    return "n/a" if r is None else f"{r[0]:.{digits}f} .. {r[1]:.{digits}f} {unit}"
+
+
+# -- commands ------------------------------------------------------------------------------
+def _info(args: argparse.Namespace) -> int:
+    info = summarize(_read(args.file, args.side))
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    rate = "n/a" if info["rate_hz"] is None else f"{info['rate_hz']:.4g} Hz"
+    lines = [
+        f"file          {info['file'] or args.file}",
+        f"frames        {info['frames']}" + (f" ({info['nan_frames']} NaN)"
+                                              if info["nan_frames"] else ""),
+        f"rate          {rate}",
+        f"duration      {info['duration_s']:.3f} s (from {info['start_s']:.3f} s)",
+        f"side          {info['side'] or 'n/a'}",
+        f"activity      {info['activity']} ({info['activity_name']})",
+        f"elevation     {_fmt_range(info['elevation_deg'], 'deg', 1)} "
+        f"(relative to {info['elevation_reference']})",
+        f"speed         {_fmt_range(info['speed_m_s'], 'm/s', 3)}",
+        f"angular speed {_fmt_range(info['angular_speed_deg_s'], 'deg/s', 1)}",
+    ]
+    if info["events"]:
+        lines.append("events        " + ", ".join(
+            f"{k} ({len(v)})" for k, v in sorted(info["events"].items())))
+    if info["note"]:
+        lines.append(f"note          {info['note']}")
+    print("\n".join(lines))
+    return 0
+
+
+_OUT_SUFFIXES = (".smoothframes.txt", ".csv", ".parquet")
+
+
+def _convert(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if not out.name.lower().endswith(_OUT_SUFFIXES):
+        raise InputFormatError(f"unknown output format {out.name!r}", field="--out",
+                               expected="a .smoothFrames.txt, .csv or .parquet file name")
+    settings = ConvertSettings(start_s=args.start, end_s=args.end, activity=args.activity,
+                               rate_hz=args.rate, smooth=args.smooth,
+                               augment=0 if args.augment is None else args.augment)
+    traj = _read(args.file, args.side)
+    provenance: dict[str, Any]
+    traj, provenance = prepare(traj, settings)
+    provenance["input"] = str(args.file)
+    where = _write(traj, out, provenance)
+    steps = " -> ".join(op["op"] for op in provenance["operations"]) or "no processing"
+    print(f"wrote {out} ({len(traj)} frames, {traj.rate:.4g} Hz; {steps}"
+          + (f"; provenance in {where}" if where else "") + ")")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from humrep_lab.motion.plot import plot_trajectory
+
+    traj = _read(args.file, args.side)
+    path = plot_trajectory(traj, args.out)
+    print(f"wrote {path}")
+    return 0
+
+
+# argparse turns ArgumentTypeError into a one-line UsageError (exit 2)
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite time in s")
+    return value
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a rate > 0 Hz")
+    return value
+
+
+def _frames(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of frames >= 0")
+    return value
+
+
+def _activity_arg(text: str) -> str:
+    try:
+        parse_activity(text)
+    except InputFormatError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``motion`` command group to the top-level parser."""
     p = sub.add_parser("motion", help="inspect, convert and plot recorded motion trials")
-    p.add_subparsers(dest="motion_command", metavar="SUBCOMMAND", required=True)
+    cmds = p.add_subparsers(dest="motion_command", metavar="SUBCOMMAND", required=True)
+
+    def common(c: argparse.ArgumentParser) -> None:
+        c.add_argument("file", metavar="FILE", help="motion file (any format read_trajectory "
+                       "knows: .smoothFrames.txt, Visual3D export, .amc, .c3d, .csv, .parquet)")
+        c.add_argument("--side", choices=["right", "left"], default=None,
+                       help="which humerus, for sources holding both")
+
+    c = cmds.add_parser("info", help="frames, rate, duration, activity, elevation and speeds")
+    common(c)
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(func=_info)
+
+    c = cmds.add_parser("convert", help="window, resample, smooth, augment and write a trial")
+    common(c)
+    c.add_argument("--out", required=True, metavar="OUT",
+                   help="output file: .smoothFrames.txt, .csv or .parquet")
+    c.add_argument("--start", type=_seconds, metavar="S", help="window start (s)")
+    c.add_argument("--end", type=_seconds, metavar="S", help="window end (s)")
+    c.add_argument("--activity", type=_activity_arg, metavar="A",
+                   help="activity (JJ, JL, JO, IR, GENERIC or a name like JO_free)")
+    c.add_argument("--rate", type=_positive, metavar="HZ", help="resample to HZ")
+    c.add_argument("--smooth", action="store_true", help="Gaussian smoothing (15/10/7)")
+    c.add_argument("--augment", type=_frames, nargs="?", const=AUTO, metavar="N",
+                   help="ramp-up/slow-down of N frames per side (alone: activity default)")
+    c.set_defaults(func=_convert)
+
+    c = cmds.add_parser("plot", help="pose, velocity and acceleration over time")
+    common(c)
+    c.add_argument("--out", required=True, metavar="PNG", help="image file (.png/.pdf/.svg)")
+    c.set_defaults(func=_plot)
+
