@@ -1,0 +1,133 @@
+"""``humrep map`` (one trial) and ``humrep library map`` (a folder of trials, in parallel)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from humrep_lab.errors import HumrepError, InputFormatError
+
+
+def _check_trial(traj, path: Path) -> None:
+    if len(traj) < 3:
+        raise InputFormatError(f"{len(traj)} frame(s)", path=path,
+                               expected="at least 3 frames to map")
+    bad = ~np.isfinite(traj.T_lab_humerus).all(axis=(1, 2))
+    if bad.any():
+        first = np.flatnonzero(bad)[:5].tolist()
+        raise InputFormatError(f"{int(bad.sum())} humerus pose(s) are NaN/inf (frames {first})",
+                               path=path, expected="finite poses: fill or window out gaps first")
+
+
+def _toolframes(args: argparse.Namespace, humerus_length: float | None
+                ) -> tuple[np.ndarray, tuple[str, ...]]:
+    from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
+    from humrep_lab.motion.formats.seed import read_tool_frames
+
+    frames, labels = [], []
+    if getattr(args, "toolframe", None):
+        T = read_tool_frames(args.toolframe)
+        frames.append(T)
+        labels += [f"{Path(args.toolframe).name} row {k + 1}" for k in range(len(T))]
+    n = int(args.toolframes or 0)
+    if n:
+        if n % 3:
+            raise InputFormatError(f"{n}", field="--toolframes",
+                                   expected="a multiple of 3 (3 clamp positions × rotations)")
+        vt = virtual_toolframes(Fixture(humerus_length=humerus_length or 0.30,
+                                        n_rotations=n // 3))
+        frames.append(vt.T_EE_H)
+        labels += [f"virtual: {lab}" for lab in vt.labels]
+    if not frames:
+        raise InputFormatError("no tool frame given", field="--toolframe",
+                               expected="--toolframe TF.csv and/or --toolframes N")
+    return np.concatenate(frames), tuple(labels)
+
+
+def _progress(label: str):
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        end = "\n" if done == total else ""
+        print(f"\r{label}: {done}/{total} tool frames", end=end, file=sys.stderr, flush=True)
+
+    return show
+
+
+def _map(args: argparse.Namespace) -> int:
+    from humrep_lab.mapping.report import write_outputs
+    from humrep_lab.mapping.sweep import map_toolframes
+    from humrep_lab.motion.io import read_trajectory
+
+    path = Path(args.trial)
+    traj = read_trajectory(path, side=args.side)
+    _check_trial(traj, path)
+    T_EE_H, labels = _toolframes(args, traj.humerus_length)
+    sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels,
+                           progress=_progress("mapping"))
+    report = write_outputs(sweep, path, args.out)
+    r = sweep.chosen
+    line = {k: report[k] for k in ("file", "frames")}
+    line.update({
+        "seconds": round(sum(x.seconds for x in sweep.results), 4),
+        "feasible": report["feasible"], "cost": report["cost"],
+        "max_vel_utilisation": report["max_vel_utilisation"],
+        "max_pos_err_mm": report["max_pos_err_mm"],
+        "max_rot_err_deg": report["max_rot_err_deg"],
+        "toolframe_index": report["toolframe_index"],
+    })
+    if not args.json:
+        state = "feasible" if r.feasible else "NOT feasible: " + "; ".join(r.reasons)
+        print(f"{path.name}: {state}")
+        print(f"  tool frame {sweep.best} ({labels[sweep.best]}), "
+              f"{int(sweep.feasible.sum())}/{len(labels)} tool frames feasible")
+        print("  peak speed / limit: " + ", ".join(
+            f"J{j + 1} {u:.0%}" for j, u in enumerate(r.peak_utilisation)))
+        if not r.feasible:
+            print(f"  smallest uniform slow-down that fits the speed limits: {r.min_slowdown:.2f}×")
+        print(f"  wrote {', '.join(report['outputs'])} in {args.out}")
+    else:
+        print(json.dumps(line))
+    return 0 if r.feasible else 1
+
+
+def _library(args: argparse.Namespace) -> int:
+    from humrep_lab.mapping.library import map_library
+
+    summary = map_library(Path(args.trials), Path(args.out), n_toolframes=args.toolframes,
+                          jobs=args.jobs, side=args.side)
+    print(json.dumps(summary["summary"]))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``map`` and ``library map`` to the top-level parser."""
+    p = sub.add_parser("map", help="map a humerus trajectory to robot joints")
+    p.add_argument("trial", metavar="TRIAL", help="any readable trajectory file")
+    p.add_argument("--toolframe", metavar="TF.csv",
+                   help="tool frame(s): 16 numbers per row, 4x4 row-major, metres")
+    p.add_argument("--toolframes", type=int, default=0, metavar="N",
+                   help="also sweep N virtual tool frames (36: the paper's set)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--side", choices=("right", "left"), default=None)
+    p.add_argument("--json", action="store_true", help="last stdout line: one JSON summary")
+    p.set_defaults(func=_map)
+
+    lib = sub.add_parser("library", help="batch work over a folder of trials")
+    lsub = lib.add_subparsers(dest="library_command", metavar="SUBCOMMAND", required=True)
+    lm = lsub.add_parser("map", help="map every trial against every tool frame in parallel")
+    lm.add_argument("trials", metavar="DIR_OF_TRIALS")
+    lm.add_argument("--out", required=True, metavar="DIR")
+    lm.add_argument("--toolframes", type=int, default=36, metavar="N")
+    lm.add_argument("--jobs", type=int, default=0, metavar="N",
+                    help="worker processes (default: all cores)")
+    lm.add_argument("--side", choices=("right", "left"), default=None)
+    lm.set_defaults(func=_library)
+
+
+__all__ = ["HumrepError", "register"]

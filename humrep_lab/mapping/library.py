@@ -1,0 +1,152 @@
+"""Library mode: map every trial of a folder against every tool frame, on all cores.
+
+Writes per trial the usual mapping outputs, plus ``feasibility.csv`` (trials × tool frames:
+peak velocity utilisation, empty where the mapping failed), ``library.json`` (the matrix, the
+recommended tool-frame set, settings, version). The recommendation is the smallest set of
+tool frames that covers the most trials (exact search over small sets, greedy beyond).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from humrep_lab import __version__
+from humrep_lab.errors import HumrepError, InputFormatError
+from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.mapping.optimize import MappingSettings, settings_dict
+from humrep_lab.mapping.report import SUFFIXES, finite, trial_name
+
+TRIAL_SUFFIXES = tuple(s for s in SUFFIXES if s not in (".txt",))
+
+
+def find_trials(folder: Path) -> list[Path]:
+    """Trial files below ``folder`` (recursively), sorted; outputs of ours are skipped."""
+    if not folder.is_dir():
+        raise InputFormatError("not a folder", path=folder, expected="a folder of trials")
+    out = []
+    for p in sorted(folder.rglob("*")):
+        name = p.name
+        if not p.is_file() or ".joints." in name or name.endswith(".mapping.json"):
+            continue
+        if name.endswith(TRIAL_SUFFIXES) or name.endswith("._V3D.c3d.txt"):
+            out.append(p)
+    return out
+
+
+def _map_one(path: str, out_dir: str, n_toolframes: int, side: str | None) -> dict:
+    """Worker: map one trial against the tool frames; never raises for bad input."""
+    from humrep_lab.mapping.cli import _check_trial
+    from humrep_lab.mapping.report import write_outputs
+    from humrep_lab.mapping.sweep import map_toolframes
+    from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
+    from humrep_lab.motion.io import read_trajectory
+
+    p = Path(path)
+    try:
+        traj = read_trajectory(p, side=side)  # type: ignore[arg-type]
+        _check_trial(traj, p)
+        vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length or 0.30,
+                                        n_rotations=n_toolframes // 3))
+        sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels)
+        report = write_outputs(sweep, p, out_dir)
+    except HumrepError as exc:
+        return {"file": path, "error": str(exc)}
+    return {"file": path, "name": trial_name(p), "labels": list(vt.labels),
+            "utilisation": [x.max_utilisation if x.feasible else None for x in sweep.results],
+            "feasible": [bool(x.feasible) for x in sweep.results],
+            "best": report["toolframe_index"], "best_utilisation": report["max_vel_utilisation"],
+            "min_slowdown": report["min_slowdown"], "reasons": report["reasons"],
+            "seconds": sum(x.seconds for x in sweep.results)}
+
+
+def recommend(feasible: np.ndarray, exact_up_to: int = 3) -> tuple[list[int], int]:
+    """Smallest set of tool frames (columns) covering the most trials (rows).
+
+    Exact for sets of up to ``exact_up_to`` tool frames; greedy after that.
+    """
+    n_trials, n_tf = feasible.shape
+    coverable = int(feasible.any(axis=1).sum())
+    if coverable == 0:
+        return [], 0
+    for size in range(1, min(exact_up_to, n_tf) + 1):
+        best, best_cov = None, -1
+        for combo in itertools.combinations(range(n_tf), size):
+            cov = int(feasible[:, combo].any(axis=1).sum())
+            if cov > best_cov:
+                best, best_cov = list(combo), cov
+        if best_cov == coverable:
+            return best, best_cov  # type: ignore[return-value]
+    chosen: list[int] = []
+    covered = np.zeros(n_trials, dtype=bool)
+    while covered.sum() < coverable:
+        gains = (feasible & ~covered[:, None]).sum(axis=0)
+        k = int(np.argmax(gains))
+        chosen.append(k)
+        covered |= feasible[:, k]
+    return chosen, int(covered.sum())
+
+
+def map_library(trials_dir: Path, out_dir: Path, *, n_toolframes: int = 36, jobs: int = 0,
+                side: str | None = None) -> dict:
+    """Map every trial in ``trials_dir``; write per-trial outputs and the library report."""
+    if n_toolframes <= 0 or n_toolframes % 3:
+        raise InputFormatError(f"{n_toolframes}", field="--toolframes",
+                               expected="a positive multiple of 3")
+    trials = find_trials(trials_dir)
+    if not trials:
+        raise InputFormatError("no trial files found", path=trials_dir,
+                               expected=f"files ending in {', '.join(TRIAL_SUFFIXES)}")
+    jobs = jobs or os.cpu_count() or 1
+    t0 = time.perf_counter()
+    rows: list[dict] = []
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_map_one, str(p), str(out_dir), n_toolframes, side)
+                   for p in trials]
+        for k, fut in enumerate(as_completed(futures), start=1):
+            row = fut.result()
+            rows.append(row)
+            what = (f"error: {row['error']}" if "error" in row else
+                    f"{sum(row['feasible'])}/{len(row['feasible'])} tool frames feasible")
+            print(f"[{k}/{len(trials)}] {Path(row['file']).name}: {what}", file=sys.stderr,
+                  flush=True)
+    wall = time.perf_counter() - t0
+    rows.sort(key=lambda r: r["file"])
+    ok = [r for r in rows if "error" not in r]
+    labels = ok[0]["labels"] if ok else []
+    feas = np.array([r["feasible"] for r in ok], dtype=bool).reshape(len(ok), len(labels))
+    chosen, covered = recommend(feas) if ok else ([], 0)
+    matrix = pd.DataFrame([[finite(u, 4) if u is not None else None for u in r["utilisation"]]
+                           for r in ok], index=[r["name"] for r in ok],
+                          columns=[f"tf{k}" for k in range(len(labels))])
+    with atomic_path(out_dir / "feasibility.csv") as tmp:
+        matrix.to_csv(tmp, index_label="trial")
+    summary = {"trials": len(trials), "mapped": len(ok), "errors": len(rows) - len(ok),
+               "toolframes": len(labels), "jobs": jobs, "seconds": round(wall, 3),
+               "feasible_trials": int(feas.any(axis=1).sum()) if ok else 0,
+               "recommended_toolframes": chosen, "covered_trials": covered}
+    report = {
+        "summary": summary,
+        "toolframe_labels": labels,
+        "recommended": [{"toolframe_index": k, "label": labels[k],
+                         "trials": [r["name"] for r, f in zip(ok, feas[:, k], strict=True) if f]}
+                        for k in chosen],
+        "trials": [{key: r.get(key) for key in ("file", "name", "best", "best_utilisation",
+                                                "min_slowdown", "reasons", "error")}
+                   | ({"feasible_toolframes": [k for k, f in enumerate(r["feasible"]) if f]}
+                      if "feasible" in r else {})
+                   for r in rows],
+        "settings": settings_dict(MappingSettings()),
+        "humrep_lab_version": __version__,
+    }
+    with atomic_write(out_dir / "library.json") as f:
+        json.dump(report, f, indent=2, allow_nan=False)
+    return report

@@ -1,0 +1,323 @@
+"""Placement search: where to put the recorded motion in the workspace, and on which branch.
+
+Decision: ``x = (yaw, tx, ty, tz)`` (rad, m; see :mod:`humrep_lab.mapping.evaluate`) and the
+IK branch the joint path starts in. Every frame is solved exactly by the analytic IK, so the
+tracking error is round-off, not optimizer residue. Constraints: joint position limits and
+joint speed limits in the controller's convention at every frame, every frame reachable and
+away from singularities, the start flange position inside a workspace box, and optional
+acceleration limits. Objective: the reference's exponential velocity-utilisation cost.
+
+Search: (1) a coarse grid of yaw × distance × height, all 8 branches, evaluated in one
+vectorized batch on a subsampled trajectory; (2) NLopt COBYLA from the best few grid points at
+an intermediate rate; (3) a final check at the full rate, with a short COBYLA polish at the
+full rate if subsampling hid a speed peak. J1 turns the whole arm about the vertical, so the
+grid keeps y = 0 and COBYLA frees all four parameters.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import nlopt
+import numpy as np
+from numpy.typing import NDArray
+
+from humrep_lab.geometry import log_so3
+from humrep_lab.mapping.cost import ExponentialCost
+from humrep_lab.mapping.evaluate import (
+    Evaluation,
+    FlangeMotion,
+    evaluate,
+    flange_in_base,
+    placement_pose,
+)
+from humrep_lab.robot.kinematics import fk
+from humrep_lab.robot.model import RobotModel, m20ia
+
+Array = NDArray[np.float64]
+JOINTS = ("J1", "J2", "J3", "J4", "J5", "J6")
+
+
+@dataclass(frozen=True)
+class WorkspaceBox:
+    """Allowed tool0 origin at the first frame, m, in ``base`` (FANUC world)."""
+
+    lower: tuple[float, float, float] = (0.3, -1.5, -0.8)
+    upper: tuple[float, float, float] = (1.9, 1.5, 1.5)
+
+
+@dataclass(frozen=True)
+class MappingSettings:
+    """Every default of the placement search, stated once."""
+
+    coarse_rate_hz: float = 5.0
+    refine_rate_hz: float = 25.0
+    yaw_step_deg: float = 45.0
+    radii_m: tuple[float, ...] = (0.8, 1.1, 1.4)
+    heights_m: tuple[float, ...] = (-0.3, 0.1, 0.5)
+    starts: int = 2
+    max_evals: int = 40
+    polish_evals: int = 40
+    xtol_rad: float = 2e-3
+    xtol_m: float = 5e-4
+    ftol_rel: float = 1e-3
+    max_utilisation: float = 1.0
+    utilisation_margin: float = 0.01
+    position_margin_deg: float = 0.25
+    reach_safety_m: float = 0.005
+    workspace: WorkspaceBox = field(default_factory=WorkspaceBox)
+    cost: ExponentialCost = field(default_factory=ExponentialCost)
+
+
+@dataclass(frozen=True)
+class MappingResult:
+    """A mapped trajectory and everything a user checks before sending it to the robot."""
+
+    times: Array                      # (N,) s
+    q: Array                          # (N, 6) URDF rad
+    x: Array                          # (yaw rad, tx, ty, tz m)
+    T_R_MC: Array                     # (4, 4) lab -> robot base placement
+    T_EE_H: Array                     # (4, 4) tool frame used
+    branch: int                       # starting IK branch, 4*wrist + 2*shoulder + elbow
+    feasible: bool
+    reasons: tuple[str, ...]          # why not feasible (empty when feasible)
+    cost: float
+    peak_utilisation: Array           # (6,) max |speed| / limit per joint
+    peak_frame: NDArray[np.int_]      # (6,) frame index of each joint's peak
+    position_margin: Array            # (6,) rad to the nearer limit (FANUC convention)
+    reach_margin_m: float
+    singular_frames: int
+    max_pos_err_mm: float
+    max_rot_err_deg: float
+    evaluations: int
+    seconds: float
+    settings: MappingSettings
+
+    @property
+    def max_utilisation(self) -> float:
+        """The figure users read first: the largest joint speed as a fraction of its limit."""
+        return float(np.max(self.peak_utilisation))
+
+    @property
+    def min_slowdown(self) -> float:
+        """Smallest uniform slow-down factor (≥ 1) that brings every joint speed of this joint
+        path within its limit: stretching time by f divides speeds by f. An upper bound for
+        the trial, since a re-optimized placement of the slower motion may need less."""
+        return float(max(1.0, self.max_utilisation / self.settings.max_utilisation))
+
+
+def _subsample(n: int, rate: float, target: float) -> NDArray[np.int_]:
+    step = max(1, int(round(rate / target)))
+    idx = np.arange(0, n, step)
+    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+
+
+def _motion_at(full: FlangeMotion, times: Array, idx: NDArray[np.int_]) -> FlangeMotion:
+    return FlangeMotion(T_c_EE=full.T_c_EE[idx], dt=np.diff(times[idx]), centroid=full.centroid)
+
+
+def _constraint_table(ev: Evaluation, s: MappingSettings, strict: bool = False) -> Array:
+    """Constraint values g <= 0, (P, K, 19) for every placement and branch (NaN → violated):
+    6 speed peaks, 6 position margins, reach, 6 workspace-box faces. Unless ``strict``, the
+    search keeps the settings' small safety margins from the speed and position limits, so
+    that round-off at a boundary never decides feasibility."""
+    P, K = ev.cost.shape
+    u_max = s.max_utilisation - (0.0 if strict else s.utilisation_margin)
+    m_min = 0.0 if strict else np.radians(s.position_margin_deg)
+    box_lo, box_hi = np.asarray(s.workspace.lower), np.asarray(s.workspace.upper)
+    start = np.broadcast_to(ev.start_position[:, None, :], (P, K, 3))
+    g = np.concatenate([
+        ev.peak - u_max,
+        m_min - ev.position_margin,
+        (s.reach_safety_m - ev.reach_margin)[..., None],
+        box_lo - start,
+        start - box_hi,
+    ], axis=-1)
+    return np.where(np.isnan(g), 1.0, g)
+
+
+def _constraints(ev: Evaluation, p: int, b: int, s: MappingSettings,
+                 strict: bool = False) -> Array:
+    """Constraint values g <= 0 (19,) of placement p, branch b."""
+    return _constraint_table(ev, s, strict)[p, b]
+
+
+def _violation(g: Array) -> Array:
+    """Sum of positive constraint values over the last axis."""
+    return np.sum(np.maximum(g, 0.0), axis=-1)
+
+
+def _score(ev: Evaluation, s: MappingSettings) -> tuple[Array, Array]:
+    """(P, K) violation and cost, for ranking grid candidates (feasible and cheap first)."""
+    viol = _violation(_constraint_table(ev, s)) + ev.singular_frames
+    cost = np.where(np.isnan(ev.cost), np.inf, ev.cost)
+    return viol, cost
+
+
+def _grid(s: MappingSettings) -> Array:
+    yaws = np.radians(np.arange(0.0, 360.0, s.yaw_step_deg))
+    return np.array([[y, r, 0.0, z] for y in yaws for r in s.radii_m for z in s.heights_m])
+
+
+class _Problem:
+    """COBYLA objective/constraints for one starting branch at one sampling of the motion."""
+
+    def __init__(self, model: RobotModel, motion: FlangeMotion, branch: int,
+                 s: MappingSettings) -> None:
+        self.model, self.motion, self.branch, self.s = model, motion, branch, s
+        self.evals = 0
+        self._x: Array | None = None
+        self._ev: Evaluation | None = None
+
+    def _eval(self, x: Array) -> Evaluation:
+        if self._x is None or not np.array_equal(x, self._x):
+            self._ev = evaluate(self.model, self.motion, x[None], self.s.cost, self.branch)
+            self._x = x.copy()
+            self.evals += 1
+        assert self._ev is not None
+        return self._ev
+
+    def objective(self, x: Array, grad: Array) -> float:
+        c = float(self._eval(x).cost[0, 0])
+        return c if np.isfinite(c) else 1e6
+
+    def constraints(self, result: Array, x: Array, grad: Array) -> None:
+        result[:] = _constraints(self._eval(x), 0, 0, self.s)
+
+    def solve(self, x0: Array, max_evals: int) -> Array:
+        opt = nlopt.opt(nlopt.LN_COBYLA, 4)
+        opt.set_min_objective(self.objective)
+        opt.add_inequality_mconstraint(self.constraints, np.full(19, 1e-9))
+        opt.set_xtol_abs([self.s.xtol_rad, self.s.xtol_m, self.s.xtol_m, self.s.xtol_m])
+        opt.set_initial_step([np.radians(15.0), 0.05, 0.05, 0.05])
+        opt.set_ftol_rel(self.s.ftol_rel)
+        opt.set_maxeval(max_evals)
+        try:
+            return np.asarray(opt.optimize(np.asarray(x0, dtype=float)))
+        except (nlopt.RoundoffLimited, RuntimeError):
+            return self._x if self._x is not None else np.asarray(x0, dtype=float)
+
+
+def _key(ev: Evaluation, s: MappingSettings) -> tuple[float, float]:
+    """Ranking of a single-branch evaluation: constraint violation first, then cost."""
+    viol = float(_violation(_constraints(ev, 0, 0, s))) + float(ev.singular_frames[0, 0])
+    return viol, float(np.nan_to_num(ev.cost[0, 0], nan=np.inf))
+
+
+def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
+                   model: RobotModel | None = None, settings: MappingSettings | None = None,
+                   warm_start: MappingResult | None = None,
+                   seeds: tuple[tuple[Array, int], ...] = ()) -> MappingResult:
+    """Map humerus poses ``T_MC_H`` (N, 4, 4) at ``times`` (N,) with tool frame ``T_EE_H``.
+
+    With ``warm_start`` (e.g. the result for the virtual tool frame, when the physical one was
+    measured after clamping) the grid is skipped and COBYLA starts from its placement and
+    branch. ``seeds`` adds (x, branch) starts to the grid's (e.g. a neighbouring tool frame's
+    optimum).
+    """
+    t_start = time.perf_counter()
+    model = model or m20ia()
+    s = settings or MappingSettings()
+    times = np.asarray(times, dtype=float)
+    n = len(times)
+    rate = 1.0 / float(np.median(np.diff(times)))
+    full = FlangeMotion.from_humerus(times, T_MC_H, T_EE_H)
+    evals = 0
+
+    refine = _motion_at(full, times, _subsample(n, rate, s.refine_rate_hz))
+    candidates: list[tuple[Array, int]] = [(np.asarray(x, float), int(b)) for x, b in seeds]
+    if warm_start is not None:
+        candidates.insert(0, (np.asarray(warm_start.x, dtype=float), warm_start.branch))
+    else:
+        coarse = _motion_at(full, times, _subsample(n, rate, s.coarse_rate_hz))
+        X = _grid(s)
+        ev = evaluate(model, coarse, X, s.cost)
+        evals += len(X)
+        viol, cost = _score(ev, s)
+        seen = {b for _, b in candidates}
+        for k in np.lexsort((cost.ravel(), viol.ravel())):
+            p, b = divmod(int(k), 8)
+            if b in seen:                      # one start per branch: diverse candidates
+                continue
+            seen.add(b)
+            candidates.append((X[p], b))
+            if len(candidates) >= s.starts + len(seeds):
+                break
+    # Rank the starts at the refine rate; optimize from the best, and from the next ones only
+    # while no feasible solution has been found.
+    ranked = []
+    for x0, b in candidates:
+        ranked.append((_key(evaluate(model, refine, x0[None], s.cost, b), s), x0, b))
+        evals += 1
+    ranked.sort(key=lambda r: r[0])
+    best: tuple[tuple[float, float], Array, int] | None = None
+    for _, x0, b in ranked:
+        prob = _Problem(model, refine, b, s)
+        x = prob.solve(x0, s.max_evals)
+        evals += prob.evals + 1
+        key = _key(evaluate(model, refine, x[None], s.cost, b), s)
+        if best is None or key < best[0]:
+            best = (key, x, b)
+        if best[0][0] == 0.0:
+            break
+    assert best is not None
+    _, x, b = best
+
+    ev = evaluate(model, full, x[None], s.cost, b)
+    evals += 1
+    if _key(ev, s)[0] > 0 and s.polish_evals > 0:
+        prob = _Problem(model, full, b, s)
+        x_p = prob.solve(x, s.polish_evals)
+        evals += prob.evals + 1
+        ev_p = evaluate(model, full, x_p[None], s.cost, b)
+        if _key(ev_p, s) < _key(ev, s):
+            x, ev = x_p, ev_p
+    return _result(model, full, times, np.asarray(T_EE_H, float), x, b, ev, s, evals,
+                   time.perf_counter() - t_start)
+
+
+def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array, x: Array,
+            b: int, ev: Evaluation, s: MappingSettings, evals: int, seconds: float
+            ) -> MappingResult:
+    q = ev.q[0, :, 0, :]
+    g = _constraints(ev, 0, 0, s, strict=True)
+    reasons = []
+    n_unreach = int(ev.unreachable_frames[0, 0])
+    if n_unreach:
+        reasons.append(f"{n_unreach} frame(s) out of reach")
+    peak = ev.peak[0, 0]
+    u = ev.utilisation[0, :, 0, :]
+    for j in range(6):
+        if not peak[j] <= s.max_utilisation:
+            k = int(np.nanargmax(u[:, j]))
+            reasons.append(f"{JOINTS[j]} speed {peak[j]:.0%} of its limit at t = {times[k]:.3f} s")
+        if not ev.position_margin[0, 0, j] >= 0:
+            reasons.append(f"{JOINTS[j]} outside its position limits by "
+                           f"{np.degrees(-ev.position_margin[0, 0, j]):.1f} deg")
+    if int(ev.singular_frames[0, 0]):
+        reasons.append(f"{int(ev.singular_frames[0, 0])} singular frame(s)")
+    if np.any(g[13:] > 0):
+        reasons.append("start pose outside the workspace box")
+    if ev.acc_peak is not None and np.any(ev.acc_peak[0, 0] > 1.0):
+        reasons.append("acceleration limit exceeded")
+    T_des = flange_in_base(motion, x[None])[0]
+    with np.errstate(invalid="ignore"):
+        T_fk = fk(model, q)
+        pos_err = float(np.nanmax(np.linalg.norm(T_fk[:, :3, 3] - T_des[:, :3, 3], axis=1)))
+        rot_err = float(np.nanmax(np.linalg.norm(
+            log_so3(np.swapaxes(T_des[:, :3, :3], 1, 2) @ T_fk[:, :3, :3]), axis=1)))
+    peak_frame = np.array([int(np.nanargmax(u[:, j])) if np.isfinite(u[:, j]).any() else -1
+                           for j in range(6)])
+    return MappingResult(
+        times=times, q=q, x=x, T_R_MC=placement_pose(x, motion.centroid), T_EE_H=T_EE_H,
+        branch=b, feasible=not reasons, reasons=tuple(reasons), cost=float(ev.cost[0, 0]),
+        peak_utilisation=peak, peak_frame=peak_frame, position_margin=ev.position_margin[0, 0],
+        reach_margin_m=float(ev.reach_margin[0, 0]), singular_frames=int(ev.singular_frames[0, 0]),
+        max_pos_err_mm=pos_err * 1000.0, max_rot_err_deg=float(np.degrees(rot_err)),
+        evaluations=evals, seconds=seconds, settings=s)
+
+
+def settings_dict(s: MappingSettings) -> dict:
+    """Settings as plain JSON-able data."""
+    return asdict(s)

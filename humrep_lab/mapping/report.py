@@ -1,0 +1,105 @@
+"""Mapping outputs: ``<name>.joints.txt`` (reference format), ``<name>.joints.parquet``
+(times + joints) and ``<name>.mapping.json`` (the report users read), all written atomically."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from humrep_lab import __version__
+from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.mapping.optimize import JOINTS, MappingResult, settings_dict
+from humrep_lab.mapping.sweep import SweepResult
+from humrep_lab.motion.formats.seed import write_joints
+from instruments.fanuc.units import to_xyzwpr
+
+SUFFIXES = (".smoothFrames.txt", "._V3D.c3d.txt", ".txt", ".csv", ".parquet", ".amc", ".c3d")
+
+
+def trial_name(path: str | Path) -> str:
+    """File name without the motion-format suffix: ``a/b/UEK_015_JJ_01.smoothFrames.txt`` →
+    ``UEK_015_JJ_01``."""
+    name = Path(path).name
+    for suffix in SUFFIXES:
+        if name.endswith(suffix) and len(name) > len(suffix):
+            return name[: -len(suffix)]
+    return Path(name).stem
+
+
+def finite(value: float, digits: int = 6) -> float | None:
+    """A JSON-safe number: rounded, or None for NaN/inf."""
+    return round(float(value), digits) if np.isfinite(value) else None
+
+
+def _per_joint(values: np.ndarray, digits: int = 6) -> dict[str, float | None]:
+    return {j: finite(v, digits) for j, v in zip(JOINTS, values, strict=True)}
+
+
+def result_summary(r: MappingResult) -> dict:
+    """The figures of one mapping as JSON-able data (units in the key names)."""
+    times = r.times
+    peak_t = [float(times[k]) if k >= 0 else None for k in r.peak_frame]
+    branch = {"index": r.branch, "wrist": r.branch >> 2, "shoulder": (r.branch >> 1) & 1,
+              "elbow": r.branch & 1}
+    return {
+        "feasible": r.feasible,
+        "reasons": list(r.reasons),
+        "cost": finite(r.cost),
+        "max_vel_utilisation": finite(r.max_utilisation),
+        "peak_vel_utilisation": _per_joint(r.peak_utilisation),
+        "peak_time_s": dict(zip(JOINTS, peak_t, strict=True)),
+        "position_margin_deg": _per_joint(np.degrees(r.position_margin), 3),
+        "reach_margin_m": finite(r.reach_margin_m),
+        "singular_frames": r.singular_frames,
+        "min_slowdown": finite(r.min_slowdown, 4),
+        "max_pos_err_mm": finite(r.max_pos_err_mm, 12),
+        "max_rot_err_deg": finite(r.max_rot_err_deg, 12),
+        "placement": {"yaw_deg": round(float(np.degrees(r.x[0])), 6),
+                      "centroid_in_base_m": [round(float(v), 6) for v in r.x[1:]],
+                      "T_R_MC": r.T_R_MC.tolist()},
+        "branch": branch,
+        "T_EE_H": r.T_EE_H.tolist(),
+        "T_EE_H_xyzwpr_mm_deg": [round(float(v), 6) for v in to_xyzwpr(r.T_EE_H)],
+        "evaluations": r.evaluations,
+        "solve_seconds": round(r.seconds, 4),
+    }
+
+
+def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Path,
+                  *, write_joints_when_infeasible: bool = False) -> dict:
+    """Write the chosen mapping's files into ``out_dir``; return the report written."""
+    out = Path(out_dir)
+    name = trial_name(trial_path)
+    r = sweep.chosen
+    report = {
+        "file": str(trial_path),
+        "frames": int(len(r.times)),
+        "duration_s": float(r.times[-1] - r.times[0]),
+        "toolframe_index": sweep.best,
+        "toolframe_label": sweep.labels[sweep.best],
+        **result_summary(r),
+        "sweep": [{"toolframe_index": k, "label": lab, "feasible": x.feasible,
+                   "cost": finite(x.cost, 4),
+                   "max_vel_utilisation": finite(x.max_utilisation, 4),
+                   "min_slowdown": finite(x.min_slowdown, 4),
+                   "reasons": list(x.reasons)}
+                  for k, (lab, x) in enumerate(zip(sweep.labels, sweep.results, strict=True))],
+        "feasible_toolframes": [k for k, x in enumerate(sweep.results) if x.feasible],
+        "settings": settings_dict(r.settings),
+        "joints_convention": "URDF, rad (FANUC J3 = q3 - q2)",
+        "humrep_lab_version": __version__,
+    }
+    wrote = []
+    if r.feasible or write_joints_when_infeasible:
+        write_joints(out / f"{name}.joints.txt", r.q)
+        frame = pd.DataFrame({"t": r.times, **{f"q{j + 1}": r.q[:, j] for j in range(6)}})
+        with atomic_path(out / f"{name}.joints.parquet") as tmp:
+            frame.to_parquet(tmp, index=False)
+        wrote = [f"{name}.joints.txt", f"{name}.joints.parquet"]
+    report["outputs"] = wrote + [f"{name}.mapping.json"]
+    with atomic_write(out / f"{name}.mapping.json") as f:
+        json.dump(report, f, indent=2, allow_nan=False)
+    return report

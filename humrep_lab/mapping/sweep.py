@@ -1,0 +1,57 @@
+"""Map one trial against many tool frames and pick the one to use.
+
+Tool frames are solved in order, each seeded with the previous optimum besides its own grid
+(neighbouring virtual tool frames differ by a 30° axial turn, so their optima are close).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from humrep_lab.mapping.optimize import MappingResult, MappingSettings, map_trajectory
+from humrep_lab.robot.model import RobotModel
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Results per tool frame, in input order, and the index of the chosen one."""
+
+    results: tuple[MappingResult, ...]
+    labels: tuple[str, ...]
+    best: int
+
+    @property
+    def chosen(self) -> MappingResult:
+        return self.results[self.best]
+
+    @property
+    def feasible(self) -> NDArray[np.bool_]:
+        return np.array([r.feasible for r in self.results])
+
+
+def choose(results: tuple[MappingResult, ...] | list[MappingResult]) -> int:
+    """Index of the result to use: feasible first, then lowest cost, then lowest peak."""
+    keys = [(not r.feasible, r.cost if np.isfinite(r.cost) else np.inf, r.max_utilisation)
+            for r in results]
+    return min(range(len(results)), key=keys.__getitem__)
+
+
+def map_toolframes(times: Array, T_MC_H: Array, T_EE_H: Array, labels: tuple[str, ...],
+                   *, model: RobotModel | None = None, settings: MappingSettings | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> SweepResult:
+    """Map the trial with every tool frame ``T_EE_H`` (K, 4, 4); ``progress(done, total)``."""
+    results: list[MappingResult] = []
+    for k, T in enumerate(np.asarray(T_EE_H, dtype=float)):
+        seeds = () if not results else ((results[-1].x, results[-1].branch),)
+        results.append(map_trajectory(times, T_MC_H, T, model=model, settings=settings,
+                                      seeds=seeds))
+        if progress is not None:
+            progress(k + 1, len(T_EE_H))
+    res = tuple(results)
+    return SweepResult(results=res, labels=tuple(labels), best=choose(res))
