@@ -108,7 +108,7 @@ class MappingResult:
 
 
 def _subsample(n: int, rate: float, target: float) -> NDArray[np.int_]:
-    step = max(1, int(round(rate / target)))
+    step = max(1, round(rate / target))
     idx = np.arange(0, n, step)
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 

@@ -76,7 +76,7 @@ def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Pat
     r = sweep.chosen
     report = {
         "file": str(trial_path),
-        "frames": int(len(r.times)),
+        "frames": len(r.times),
         "duration_s": float(r.times[-1] - r.times[0]),
         "toolframe_index": sweep.best,
         "toolframe_label": sweep.labels[sweep.best],
@@ -99,7 +99,7 @@ def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Pat
         with atomic_path(out / f"{name}.joints.parquet") as tmp:
             frame.to_parquet(tmp, index=False)
         wrote = [f"{name}.joints.txt", f"{name}.joints.parquet"]
-    report["outputs"] = wrote + [f"{name}.mapping.json"]
+    report["outputs"] = [*wrote, f"{name}.mapping.json"]
     with atomic_write(out / f"{name}.mapping.json") as f:
         json.dump(report, f, indent=2, allow_nan=False)
     return report
