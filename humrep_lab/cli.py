@@ -30,6 +30,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full parser with every stage's subcommands."""
+    from humrep_lab import demo
     from humrep_lab.mapping import cli as mapping_cli
     from humrep_lab.motion import cli as motion_cli
     from humrep_lab.robot import cli as robot_cli
@@ -41,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     robot_cli.register(sub)
     motion_cli.register(sub)
     mapping_cli.register(sub)
+    demo.register(sub)
     return parser
 
 
