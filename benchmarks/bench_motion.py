@@ -12,14 +12,15 @@ Run: ``.venv/bin/python benchmarks/bench_motion.py``
 
 from __future__ import annotations
 
-import json
+import os
+import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+
+sys.path.insert(0, os.path.dirname(__file__))
 
 import numpy as np
+from _common import best_time, emit
 
 from humrep_lab.geometry import exp_so3, log_so3, make_pose
 from humrep_lab.motion.augmentation import augment
@@ -31,20 +32,6 @@ from humrep_lab.motion.trajectory import Trajectory
 FS = 200.0
 DURATION = 60.0
 REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
-
-
-def _best(fn: Callable[[], Any], repeat: int = 3) -> tuple[float, Any]:
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
-def _emit(name: str, size: int, seconds: float, **quality: Any) -> None:
-    print(json.dumps({"name": name, "size": size, "seconds": round(seconds, 5),
-                      "quality": quality}))
 
 
 def _synthetic(rng: np.random.Generator) -> tuple[Trajectory, np.ndarray, np.ndarray]:
@@ -77,25 +64,25 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         sf = Path(tmp) / "UEK_000_JJ_free_01.smoothFrames.txt"
         csv = Path(tmp) / "UEK_000_JJ_free_01.csv"
-        sec, _ = _best(lambda: write_trajectory(traj, sf))
-        _emit("write_smoothFrames_60s", n, sec, bytes=sf.stat().st_size)
+        sec, _ = best_time(lambda: write_trajectory(traj, sf))
+        emit("write_smoothFrames_60s", n, sec, bytes=sf.stat().st_size)
         write_trajectory(traj, csv)
-        sec, back = _best(lambda: read_trajectory(sf))
-        _emit("read_smoothFrames_60s", n, sec,
+        sec, back = best_time(lambda: read_trajectory(sf))
+        emit("read_smoothFrames_60s", n, sec,
               max_pose_diff=float(np.abs(back.T_lab_humerus - traj.T_lab_humerus).max()))
-        sec, back = _best(lambda: read_trajectory(csv))
-        _emit("read_csv_60s", n, sec,
+        sec, back = best_time(lambda: read_trajectory(csv))
+        emit("read_csv_60s", n, sec,
               max_pose_diff=float(np.abs(back.T_lab_humerus - traj.T_lab_humerus).max()))
 
-        sec, sm = _best(lambda: smooth_gaussian(traj))
+        sec, sm = best_time(lambda: smooth_gaussian(traj))
         q = _errors(sm.T_lab_humerus[3:-3], T_true)
-        _emit("smooth_gaussian_15_10_7_60s", n, sec, frames_out=len(sm),
+        emit("smooth_gaussian_15_10_7_60s", n, sec, frames_out=len(sm),
               raw_rms_pos_mm=raw_err["rms_pos_mm"], raw_rms_rot_deg=raw_err["rms_rot_deg"], **q)
-        sec, sb = _best(lambda: smooth_butterworth(traj, 6.0, 4))
-        _emit("smooth_butterworth_6hz_o4_60s", n, sec, **_errors(sb.T_lab_humerus, T_true))
-        sec, au = _best(lambda: augment(sm, 30))
+        sec, sb = best_time(lambda: smooth_butterworth(traj, 6.0, 4))
+        emit("smooth_butterworth_6hz_o4_60s", n, sec, **_errors(sb.T_lab_humerus, T_true))
+        sec, au = best_time(lambda: augment(sm, 30))
         kin = kinematics(au)
-        _emit("augment_30_60s", n, sec, frames_out=len(au),
+        emit("augment_30_60s", n, sec, frames_out=len(au),
               end_speed_m_s=float(max(kin.speed[0], kin.speed[-1])),
               end_angular_speed_deg_s=float(np.degrees(max(kin.angular_speed[0],
                                                           kin.angular_speed[-1]))))
@@ -104,16 +91,16 @@ def main() -> None:
             tr = read_trajectory(sf)
             return augment(smooth_gaussian(tr, pad_mode="odd"), 30)
 
-        sec, out = _best(pipeline)
-        _emit("read_smooth_augment_60s_smoothFrames", n, sec, frames_out=len(out),
+        sec, out = best_time(pipeline)
+        emit("read_smooth_augment_60s_smoothFrames", n, sec, frames_out=len(out),
               target_seconds=1.0, under_target=sec < 1.0)
 
         def pipeline_csv() -> Trajectory:
             tr = read_trajectory(csv)
             return augment(smooth_gaussian(tr, pad_mode="odd"), 30)
 
-        sec, out = _best(pipeline_csv)
-        _emit("read_smooth_augment_60s_csv", n, sec, frames_out=len(out),
+        sec, out = best_time(pipeline_csv)
+        emit("read_smooth_augment_60s_csv", n, sec, frames_out=len(out),
               target_seconds=1.0, under_target=sec < 1.0)
 
     amc = REALDATA / "cmu-jumpingjacks" / "14_14.amc"
@@ -122,8 +109,8 @@ def main() -> None:
             tr = resample(read_trajectory(amc), FS)
             return augment(smooth_gaussian(tr, pad_mode="odd"), 30)
 
-        sec, out = _best(real, repeat=2)
-        _emit("real_cmu_14_14_read_resample200_smooth_augment", len(out) - 60, sec,
+        sec, out = best_time(real, repeat=2)
+        emit("real_cmu_14_14_read_resample200_smooth_augment", len(out) - 60, sec,
               frames_out=len(out), duration_s=out.duration)
 
 
