@@ -88,7 +88,7 @@ def _map(args: argparse.Namespace) -> int:
               f"{int(sweep.feasible.sum())}/{len(labels)} tool frames feasible")
         print("  peak speed / limit: " + ", ".join(
             f"J{j + 1} {u:.0%}" for j, u in enumerate(r.peak_utilisation)))
-        if not r.feasible:
+        if not r.feasible and np.isfinite(r.min_slowdown):     # NaN: unreachable frames
             print(f"  smallest uniform slow-down that fits the speed limits: {r.min_slowdown:.2f}×")
         print(f"  wrote {', '.join(report['outputs'])} in {args.out}")
     else:

@@ -35,7 +35,8 @@ def find_trials(folder: Path) -> list[Path]:
     out = []
     for p in sorted(folder.rglob("*")):
         name = p.name
-        if not p.is_file() or ".joints." in name or name.endswith(".mapping.json"):
+        if (not p.is_file() or ".joints." in name or name.endswith(".mapping.json")
+                or name == "feasibility.csv"):
             continue
         if name.endswith(TRIAL_SUFFIXES) or name.endswith("._V3D.c3d.txt"):
             out.append(p)

@@ -103,8 +103,12 @@ class MappingResult:
     def min_slowdown(self) -> float:
         """Smallest uniform slow-down factor (≥ 1) that brings every joint speed of this joint
         path within its limit: stretching time by f divides speeds by f. An upper bound for
-        the trial, since a re-optimized placement of the slower motion may need less."""
-        return float(max(1.0, self.max_utilisation / self.settings.max_utilisation))
+        the trial, since a re-optimized placement of the slower motion may need less. NaN when
+        the path has unreachable frames (no slow-down fixes that)."""
+        u = self.max_utilisation
+        if not np.isfinite(u):
+            return float("nan")
+        return float(max(1.0, u / self.settings.max_utilisation))
 
 
 def _subsample(n: int, rate: float, target: float) -> NDArray[np.int_]:
@@ -289,12 +293,22 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
     peak = ev.peak[0, 0]
     u = ev.utilisation[0, :, 0, :]
     for j in range(6):
+        # NaN (unreachable frames, already reported above) is not a speed or position figure:
+        # report the finite part, and "undefined" only when nothing else explains it.
         if not peak[j] <= s.max_utilisation:
-            k = int(np.nanargmax(u[:, j]))
-            reasons.append(f"{JOINTS[j]} speed {peak[j]:.0%} of its limit at t = {times[k]:.3f} s")
-        if not ev.position_margin[0, 0, j] >= 0:
+            known = np.isfinite(u[:, j])
+            if known.any() and np.nanmax(u[:, j]) > s.max_utilisation:
+                k = int(np.nanargmax(u[:, j]))
+                reasons.append(f"{JOINTS[j]} speed {u[k, j]:.0%} of its limit at "
+                               f"t = {times[k]:.3f} s")
+            elif not n_unreach:
+                reasons.append(f"{JOINTS[j]} speed undefined (NaN joint path)")
+        pm = ev.position_margin[0, 0, j]
+        if np.isfinite(pm) and pm < 0:
             reasons.append(f"{JOINTS[j]} outside its position limits by "
-                           f"{np.degrees(-ev.position_margin[0, 0, j]):.1f} deg")
+                           f"{np.degrees(-pm):.1f} deg")
+        elif not np.isfinite(pm) and not n_unreach:
+            reasons.append(f"{JOINTS[j]} position undefined (NaN joint path)")
     if int(ev.singular_frames[0, 0]):
         reasons.append(f"{int(ev.singular_frames[0, 0])} singular frame(s)")
     if np.any(g[13:] > 0):
@@ -304,9 +318,12 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
     T_des = flange_in_base(motion, x[None])[0]
     with np.errstate(invalid="ignore"):
         T_fk = fk(model, q)
-        pos_err = float(np.nanmax(np.linalg.norm(T_fk[:, :3, 3] - T_des[:, :3, 3], axis=1)))
-        rot_err = float(np.nanmax(np.linalg.norm(
-            log_so3(np.swapaxes(T_des[:, :3, :3], 1, 2) @ T_fk[:, :3, :3]), axis=1)))
+        pos = np.linalg.norm(T_fk[:, :3, 3] - T_des[:, :3, 3], axis=1)
+        rot = np.linalg.norm(
+            log_so3(np.swapaxes(T_des[:, :3, :3], 1, 2) @ T_fk[:, :3, :3]), axis=1)
+    # NaN (no joint path at all) rather than numpy's All-NaN RuntimeWarning on stderr
+    pos_err = float(np.nanmax(pos)) if np.isfinite(pos).any() else float("nan")
+    rot_err = float(np.nanmax(rot)) if np.isfinite(rot).any() else float("nan")
     peak_frame = np.array([int(np.nanargmax(u[:, j])) if np.isfinite(u[:, j]).any() else -1
                            for j in range(6)])
     return MappingResult(

@@ -57,7 +57,9 @@ def unwrap_into_limits(paths: Array, limits: JointLimits) -> Array:
     j = paths.copy()
     j[..., 2] -= j[..., 1]
     j = np.unwrap(j, axis=-3)
-    shifts = 2.0 * np.pi * np.array([-1.0, 0.0, 1.0])
+    # 0 first: a path with unreachable (NaN) frames has no margin at any shift (all -inf),
+    # and argmax then keeps its reachable frames at turn 0 instead of a turn below
+    shifts = 2.0 * np.pi * np.array([0.0, -1.0, 1.0])
     lo, hi = limits.lower, limits.upper
     jmin = np.min(j, axis=-3)                   # NaN (unreachable frame) propagates
     jmax = np.max(j, axis=-3)
