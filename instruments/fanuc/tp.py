@@ -1,0 +1,103 @@
+"""The data model of a FANUC TP program, shared by the .LS writer/parser and the controller model.
+
+Units are FANUC's here, because this is the controller boundary: joint positions in degrees in
+the controller's convention (J3 = θ3 − θ2), Cartesian positions in mm and W/P/R degrees.
+Conversions to SI/URDF happen in :mod:`humrep_lab.robot.conventions` and
+:mod:`instruments.fanuc.units`, nowhere else.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+SpeedUnit = Literal["%", "mm/sec", "cm/min", "inch/min", "deg/sec", "sec", "msec"]
+MotionKind = Literal["J", "L", "C"]
+
+
+@dataclass(frozen=True)
+class JointPosition:
+    """``P[index]`` in joint representation: six joints in deg, controller convention."""
+
+    index: int
+    joints_deg: tuple[float, float, float, float, float, float]
+    uframe: int = 0
+    utool: int = 1
+    comment: str = ""
+
+
+@dataclass(frozen=True)
+class CartesianPosition:
+    """``P[index]`` in Cartesian representation: X, Y, Z mm and W, P, R deg, with CONFIG."""
+
+    index: int
+    xyzwpr: tuple[float, float, float, float, float, float]
+    config: str = "N U T, 0, 0, 0"
+    uframe: int = 0
+    utool: int = 1
+    comment: str = ""
+
+
+Position = JointPosition | CartesianPosition
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A motion line ``J P[3] 0.024sec CNT100 ACC100 ;``.
+
+    ``cnt`` is None for FINE, else the CNT value 0..100; ``acc`` the ACC option or None;
+    ``via`` the first position of a circular move (``C``); ``line`` the /MN line number
+    (1-based) it came from, for messages.
+    """
+
+    kind: MotionKind
+    position: int
+    speed: float
+    unit: SpeedUnit
+    cnt: int | None = None
+    acc: int | None = None
+    via: int | None = None
+    line: int = 0
+
+
+@dataclass(frozen=True)
+class Instruction:
+    """Any non-motion /MN line, kept verbatim without its number and the final `` ;``
+    (``UFRAME_NUM=0``, ``UTOOL_NUM=1``, ``WAIT 0.50(sec)``, ``! comment``, ``R[1]=5``, ...)."""
+
+    text: str
+    line: int = 0
+
+
+@dataclass(frozen=True)
+class TPProgram:
+    """A TP program: name, /ATTR fields, /MN body and /POS positions (by index)."""
+
+    name: str
+    body: tuple[Motion | Instruction, ...]
+    positions: Mapping[int, Position]
+    comment: str = ""
+    attributes: Mapping[str, str] = field(default_factory=dict)
+    default_group: str = "1,*,*,*,*"
+
+    def motions(self) -> list[Motion]:
+        """The motion lines, in program order."""
+        return [b for b in self.body if isinstance(b, Motion)]
+
+    def joint_targets_deg(self) -> NDArray[np.float64]:
+        """(K, 6) joint targets of the motion lines in order (controller convention, deg).
+
+        Raises ``ValueError`` if a motion targets a missing or Cartesian position.
+        """
+        out = []
+        for m in self.motions():
+            p = self.positions.get(m.position)
+            if not isinstance(p, JointPosition):
+                raise ValueError(f"/MN line {m.line}: P[{m.position}] is "
+                                 f"{'missing' if p is None else 'Cartesian'}, expected joints")
+            out.append(p.joints_deg)
+        return np.array(out, dtype=float).reshape(-1, 6)
