@@ -23,6 +23,16 @@ def _check_trial(traj, path: Path) -> None:
                                path=path, expected="finite poses: fill or window out gaps first")
 
 
+def _tolerance(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a tolerance >= 0")
+    return value
+
+
 def _toolframes(args: argparse.Namespace, humerus_length: float | None
                 ) -> tuple[np.ndarray, tuple[str, ...]]:
     from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
@@ -60,16 +70,24 @@ def _progress(label: str):
 
 
 def _map(args: argparse.Namespace) -> int:
-    from humrep_lab.mapping.report import write_outputs
-    from humrep_lab.mapping.sweep import map_toolframes
+    from humrep_lab.mapping.optimize import apply_tolerance
+    from humrep_lab.mapping.report import read_warm_start, write_outputs
+    from humrep_lab.mapping.sweep import SweepResult, map_toolframes
     from humrep_lab.motion.io import read_trajectory
 
     path = Path(args.trial)
     traj = read_trajectory(path, side=args.side)
     _check_trial(traj, path)
     T_EE_H, labels = _toolframes(args, traj.humerus_length)
-    sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels,
+    warm = read_warm_start(args.warm_start) if args.warm_start else None
+    sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels, warm_start=warm,
                            progress=_progress("mapping"))
+    if args.pos_tol_mm or args.rot_tol_deg:
+        shaved = apply_tolerance(sweep.chosen, traj.T_lab_humerus, pos_tol_mm=args.pos_tol_mm,
+                                 rot_tol_deg=args.rot_tol_deg)
+        results = list(sweep.results)
+        results[sweep.best] = shaved
+        sweep = SweepResult(results=tuple(results), labels=sweep.labels, best=sweep.best)
     report = write_outputs(sweep, path, args.out)
     r = sweep.chosen
     line = {k: report[k] for k in ("file", "frames")}
@@ -115,6 +133,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also sweep N virtual tool frames (36: the paper's set)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--side", choices=("right", "left"), default=None)
+    p.add_argument("--warm-start", metavar="MAPPING.json",
+                   help="re-optimize from a previous mapping of this trial (e.g. for the "
+                        "physical tool frame measured after clamping): gradient-based, local")
+    p.add_argument("--pos-tol-mm", type=_tolerance, default=0.0, metavar="MM",
+                   help="humerus position tolerance within which joint-speed peaks are shaved")
+    p.add_argument("--rot-tol-deg", type=_tolerance, default=0.0, metavar="DEG",
+                   help="humerus orientation tolerance for the same")
     p.add_argument("--json", action="store_true", help="last stdout line: one JSON summary")
     p.set_defaults(func=_map)
 

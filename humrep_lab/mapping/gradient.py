@@ -100,9 +100,14 @@ class GradientProblem:
         self._state = _State(x.copy(), f, grad, g, g_jac)
         return self._state
 
-    def solve(self, x0: Array, max_iter: int = 30) -> Array:
-        """SLSQP from x0; returns the best feasible point seen (x0 if none improves on it)."""
-        res = minimize(lambda x: self.state(x).f, np.asarray(x0, float),
+    def solve(self, x0: Array, max_iter: int = 30, radius_m: float = 0.05,
+              radius_rad: float = np.radians(10.0)) -> Array:
+        """SLSQP from x0 within a box of ``radius_m``/``radius_rad`` around it (a refinement
+        stays local); returns the end point if feasible and not worse, else x0 when it is
+        feasible."""
+        x0 = np.asarray(x0, float)
+        r = np.array([radius_rad, radius_m, radius_m, radius_m])
+        res = minimize(lambda x: self.state(x).f, x0, bounds=list(zip(x0 - r, x0 + r, strict=True)),
                        jac=lambda x: self.state(x).grad, method="SLSQP",
                        constraints=[{"type": "ineq", "fun": lambda x: self.state(x).g,
                                      "jac": lambda x: self.state(x).g_jac}],

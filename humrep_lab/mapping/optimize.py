@@ -16,6 +16,7 @@ grid keeps y = 0 and COBYLA frees all four parameters.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -32,7 +33,10 @@ from humrep_lab.mapping.evaluate import (
     flange_in_base,
     placement_pose,
 )
+from humrep_lab.mapping.gradient import GradientProblem
+from humrep_lab.mapping.tolerance import shave_peaks
 from humrep_lab.robot.kinematics import fk
+from humrep_lab.robot.limits import acceleration_utilisation, velocity_utilisation
 from humrep_lab.robot.model import RobotModel, m20ia
 
 Array = NDArray[np.float64]
@@ -66,6 +70,10 @@ class MappingSettings:
     utilisation_margin: float = 0.01
     position_margin_deg: float = 0.25
     reach_safety_m: float = 0.005
+    warm_solver: str = "slsqp"        # after a warm start: "slsqp" (analytic gradients) or "cobyla"
+    gradient_iterations: int = 30
+    warm_radius_m: float = 0.05       # the warm-start refinement stays within this box
+    warm_radius_deg: float = 10.0
     workspace: WorkspaceBox = field(default_factory=WorkspaceBox)
     cost: ExponentialCost = field(default_factory=ExponentialCost)
 
@@ -93,6 +101,8 @@ class MappingResult:
     evaluations: int
     seconds: float
     settings: MappingSettings
+    tolerance_mm_deg: tuple[float, float] | None = None   # pose tolerance used to shave peaks
+    exact_peak_utilisation: Array | None = None           # (6,) before shaving, if shaved
 
     @property
     def max_utilisation(self) -> float:
@@ -203,6 +213,23 @@ class _Problem:
             return self._x if self._x is not None else np.asarray(x0, dtype=float)
 
 
+def _local_solve(model: RobotModel, motion: FlangeMotion, x0: Array, branch: int,
+                 s: MappingSettings, gradient: bool) -> tuple[Array, int]:
+    """Local refinement from x0: SLSQP with analytic gradients after a warm start (falling
+    back to COBYLA if it does not end feasible), COBYLA otherwise. Returns x and evaluations."""
+    evals = 0
+    if gradient and s.warm_solver == "slsqp":
+        prob_g = GradientProblem(model, motion, branch, s)
+        x = prob_g.solve(x0, s.gradient_iterations, s.warm_radius_m, np.radians(s.warm_radius_deg))
+        evals += prob_g.evals
+        if _key(evaluate(model, motion, x[None], s.cost, branch), s)[0] == 0.0:
+            return x, evals + 1
+        x0 = x
+    prob = _Problem(model, motion, branch, s)
+    x = prob.solve(x0, s.max_evals)
+    return x, evals + prob.evals
+
+
 def _key(ev: Evaluation, s: MappingSettings) -> tuple[float, float]:
     """Ranking of a single-branch evaluation: constraint violation first, then cost."""
     viol = float(_violation(_constraints(ev, 0, 0, s))) + float(ev.singular_frames[0, 0])
@@ -211,14 +238,14 @@ def _key(ev: Evaluation, s: MappingSettings) -> tuple[float, float]:
 
 def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
                    model: RobotModel | None = None, settings: MappingSettings | None = None,
-                   warm_start: MappingResult | None = None,
+                   warm_start: MappingResult | tuple[Array, int] | None = None,
                    seeds: tuple[tuple[Array, int], ...] = ()) -> MappingResult:
     """Map humerus poses ``T_MC_H`` (N, 4, 4) at ``times`` (N,) with tool frame ``T_EE_H``.
 
     With ``warm_start`` (e.g. the result for the virtual tool frame, when the physical one was
-    measured after clamping) the grid is skipped and COBYLA starts from its placement and
-    branch. ``seeds`` adds (x, branch) starts to the grid's (e.g. a neighbouring tool frame's
-    optimum).
+    measured after clamping) the grid is skipped and SLSQP with analytic gradients starts from
+    its placement and branch (COBYLA if that does not end feasible). ``seeds`` adds (x, branch)
+    starts to the grid's (e.g. a neighbouring tool frame's optimum).
     """
     t_start = time.perf_counter()
     model = model or m20ia()
@@ -232,7 +259,9 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     refine = _motion_at(full, times, _subsample(n, rate, s.refine_rate_hz))
     candidates: list[tuple[Array, int]] = [(np.asarray(x, float), int(b)) for x, b in seeds]
     if warm_start is not None:
-        candidates.insert(0, (np.asarray(warm_start.x, dtype=float), warm_start.branch))
+        x_w, b_w = ((warm_start.x, warm_start.branch) if isinstance(warm_start, MappingResult)
+                    else warm_start)
+        candidates.insert(0, (np.asarray(x_w, dtype=float), int(b_w)))
     else:
         coarse = _motion_at(full, times, _subsample(n, rate, s.coarse_rate_hz))
         X = _grid(s)
@@ -257,9 +286,8 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     ranked.sort(key=lambda r: r[0])
     best: tuple[tuple[float, float], Array, int] | None = None
     for _, x0, b in ranked:
-        prob = _Problem(model, refine, b, s)
-        x = prob.solve(x0, s.max_evals)
-        evals += prob.evals + 1
+        x, n_evals = _local_solve(model, refine, x0, b, s, gradient=warm_start is not None)
+        evals += n_evals + 1
         key = _key(evaluate(model, refine, x[None], s.cost, b), s)
         if best is None or key < best[0]:
             best = (key, x, b)
@@ -315,9 +343,9 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
         reasons.append("start pose outside the workspace box")
     if ev.acc_peak is not None and np.any(ev.acc_peak[0, 0] > 1.0):
         reasons.append("acceleration limit exceeded")
-    T_des = flange_in_base(motion, x[None])[0]
+    T_des = flange_in_base(motion, x[None])[0] @ T_EE_H           # humerus poses in base
     with np.errstate(invalid="ignore"):
-        T_fk = fk(model, q)
+        T_fk = fk(model, q, T_EE_H)
         pos = np.linalg.norm(T_fk[:, :3, 3] - T_des[:, :3, 3], axis=1)
         rot = np.linalg.norm(
             log_so3(np.swapaxes(T_des[:, :3, :3], 1, 2) @ T_fk[:, :3, :3]), axis=1)
@@ -333,6 +361,45 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
         reach_margin_m=float(ev.reach_margin[0, 0]), singular_frames=int(ev.singular_frames[0, 0]),
         max_pos_err_mm=pos_err * 1000.0, max_rot_err_deg=float(np.degrees(rot_err)),
         evaluations=evals, seconds=seconds, settings=s)
+
+
+def _with_joints(model: RobotModel, ev: Evaluation, q: Array, dt: Array,
+                 s: MappingSettings) -> Evaluation:
+    """A single-placement, single-branch evaluation with the joint path replaced by ``q``
+    (N, 6): speeds, cost and margins recomputed; reach and singular counts kept."""
+    qd = np.diff(q, axis=0) / dt[:, None]
+    u = velocity_utilisation(qd, model.limits)
+    j = q.copy()
+    j[:, 2] -= j[:, 1]
+    lim = model.limits
+    margin = np.minimum(np.min(j - lim.lower, axis=0), np.min(lim.upper - j, axis=0))
+    acc = None
+    if lim.acceleration is not None and len(q) > 2:
+        qdd = np.diff(qd, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+        acc = np.max(acceleration_utilisation(qdd, lim), axis=0)[None, None]
+    return dataclasses.replace(
+        ev, q=q[None, :, None, :], utilisation=u[None, :, None, :],
+        cost=np.array([[float(np.sum(s.cost(u)))]]), peak=u.max(axis=0)[None, None],
+        position_margin=margin[None, None], acc_peak=acc)
+
+
+def apply_tolerance(result: MappingResult, T_MC_H: Array, *, pos_tol_mm: float,
+                    rot_tol_deg: float, model: RobotModel | None = None) -> MappingResult:
+    """Shave the joint-speed peaks of a mapping within a humerus pose tolerance (see
+    :mod:`humrep_lab.mapping.tolerance`); placement and branch stay, the report is redone."""
+    t0 = time.perf_counter()
+    model = model or m20ia()
+    s = result.settings
+    motion = FlangeMotion.from_humerus(result.times, T_MC_H, result.T_EE_H)
+    T_R_H = result.T_R_MC @ np.asarray(T_MC_H, dtype=float)
+    shaved = shave_peaks(model, result.q, result.times, T_R_H, result.T_EE_H,
+                         pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg)
+    ev = evaluate(model, motion, result.x[None], s.cost, result.branch)
+    ev = _with_joints(model, ev, shaved.q, np.diff(result.times), s)
+    out = _result(model, motion, result.times, result.T_EE_H, result.x, result.branch, ev, s,
+                  result.evaluations + 1, result.seconds + time.perf_counter() - t0)
+    return dataclasses.replace(out, tolerance_mm_deg=(pos_tol_mm, rot_tol_deg),
+                               exact_peak_utilisation=result.peak_utilisation)
 
 
 def settings_dict(s: MappingSettings) -> dict:

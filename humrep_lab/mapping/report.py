@@ -65,7 +65,31 @@ def result_summary(r: MappingResult) -> dict:
         "T_EE_H_xyzwpr_mm_deg": [round(float(v), 6) for v in to_xyzwpr(r.T_EE_H)],
         "evaluations": r.evaluations,
         "solve_seconds": round(r.seconds, 4),
+        "tolerance": None if r.tolerance_mm_deg is None else {
+            "pos_mm": r.tolerance_mm_deg[0], "rot_deg": r.tolerance_mm_deg[1],
+            "exact_peak_vel_utilisation": _per_joint(r.exact_peak_utilisation)},
     }
+
+
+def read_warm_start(path: str | Path) -> tuple[np.ndarray, int]:
+    """Placement ``x`` and branch of a previous ``<name>.mapping.json`` (for ``--warm-start``)."""
+    from humrep_lab.errors import InputFormatError
+
+    try:
+        data = json.loads(Path(path).read_text())
+        pl = data["placement"]
+        x = np.r_[np.radians(float(pl["yaw_deg"])), [float(v) for v in pl["centroid_in_base_m"]]]
+        branch = int(data["branch"]["index"])
+    except FileNotFoundError:
+        raise InputFormatError("no such file", path=path) from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputFormatError(f"not a mapping report ({exc.__class__.__name__}: {exc})",
+                               path=path, expected="a <name>.mapping.json written by humrep map"
+                               ) from None
+    if x.shape != (4,) or not np.isfinite(x).all() or not 0 <= branch < 8:
+        raise InputFormatError("placement or branch out of range", path=path,
+                               field="placement/branch")
+    return x, branch
 
 
 def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Path,

@@ -44,13 +44,18 @@ def choose(results: tuple[MappingResult, ...] | list[MappingResult]) -> int:
 
 def map_toolframes(times: Array, T_MC_H: Array, T_EE_H: Array, labels: tuple[str, ...],
                    *, model: RobotModel | None = None, settings: MappingSettings | None = None,
+                   warm_start: tuple[Array, int] | None = None,
                    progress: Callable[[int, int], None] | None = None) -> SweepResult:
-    """Map the trial with every tool frame ``T_EE_H`` (K, 4, 4); ``progress(done, total)``."""
+    """Map the trial with every tool frame ``T_EE_H`` (K, 4, 4); ``progress(done, total)``.
+
+    With ``warm_start`` (placement x, branch) every tool frame is refined locally from it.
+    """
     results: list[MappingResult] = []
     for k, T in enumerate(np.asarray(T_EE_H, dtype=float)):
         seeds = () if not results else ((results[-1].x, results[-1].branch),)
         results.append(map_trajectory(times, T_MC_H, T, model=model, settings=settings,
-                                      seeds=seeds))
+                                      seeds=seeds if warm_start is None else (),
+                                      warm_start=warm_start))
         if progress is not None:
             progress(k + 1, len(T_EE_H))
     res = tuple(results)
