@@ -70,12 +70,21 @@ class MappingSettings:
     utilisation_margin: float = 0.01
     position_margin_deg: float = 0.25
     reach_safety_m: float = 0.005
-    warm_solver: str = "slsqp"        # after a warm start: "slsqp" (analytic gradients) or "cobyla"
+    local_solver: str = "cobyla"      # after the grid: "cobyla" or "slsqp" (analytic gradients)
+    warm_solver: str = "slsqp"        # after a warm start: "slsqp" or "cobyla"
     gradient_iterations: int = 30
-    warm_radius_m: float = 0.05       # the warm-start refinement stays within this box
+    local_radius_m: float = 0.3       # an SLSQP refinement from the grid stays within this box
+    local_radius_deg: float = 45.0
+    warm_radius_m: float = 0.05       # an SLSQP refinement from a warm start: within this box
     warm_radius_deg: float = 10.0
     workspace: WorkspaceBox = field(default_factory=WorkspaceBox)
     cost: ExponentialCost = field(default_factory=ExponentialCost)
+
+    def __post_init__(self) -> None:
+        for name in ("local_solver", "warm_solver"):
+            if getattr(self, name) not in ("cobyla", "slsqp"):
+                raise ValueError(f"MappingSettings.{name}: expected 'cobyla' or 'slsqp', "
+                                 f"got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -214,13 +223,16 @@ class _Problem:
 
 
 def _local_solve(model: RobotModel, motion: FlangeMotion, x0: Array, branch: int,
-                 s: MappingSettings, gradient: bool) -> tuple[Array, int]:
-    """Local refinement from x0: SLSQP with analytic gradients after a warm start (falling
-    back to COBYLA if it does not end feasible), COBYLA otherwise. Returns x and evaluations."""
+                 s: MappingSettings, warm: bool) -> tuple[Array, int]:
+    """Local refinement from x0 with the solver the settings name for a warm or a grid start:
+    SLSQP with analytic gradients inside a box around x0 (falling back to COBYLA if it does
+    not end feasible), or COBYLA. Returns x and the number of evaluations."""
     evals = 0
-    if gradient and s.warm_solver == "slsqp":
+    if (s.warm_solver if warm else s.local_solver) == "slsqp":
+        radius_m, radius_deg = ((s.warm_radius_m, s.warm_radius_deg) if warm
+                                else (s.local_radius_m, s.local_radius_deg))
         prob_g = GradientProblem(model, motion, branch, s)
-        x = prob_g.solve(x0, s.gradient_iterations, s.warm_radius_m, np.radians(s.warm_radius_deg))
+        x = prob_g.solve(x0, s.gradient_iterations, radius_m, np.radians(radius_deg))
         evals += prob_g.evals
         if _key(evaluate(model, motion, x[None], s.cost, branch), s)[0] == 0.0:
             return x, evals + 1
@@ -286,7 +298,7 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     ranked.sort(key=lambda r: r[0])
     best: tuple[tuple[float, float], Array, int] | None = None
     for _, x0, b in ranked:
-        x, n_evals = _local_solve(model, refine, x0, b, s, gradient=warm_start is not None)
+        x, n_evals = _local_solve(model, refine, x0, b, s, warm=warm_start is not None)
         evals += n_evals + 1
         key = _key(evaluate(model, refine, x[None], s.cost, b), s)
         if best is None or key < best[0]:

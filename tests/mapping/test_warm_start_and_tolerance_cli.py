@@ -117,3 +117,14 @@ def test_tolerance_options_in_the_report(capsys, first_mapping):
     code, _, err = run(capsys, "map", trial, "--toolframe", d / "virtual.csv", "--out",
                        d / "d", "--rot-tol-deg", "x")
     assert code == 2 and err.count("\n") == 1 and "tolerance" in err
+
+
+def test_slsqp_after_the_grid_is_feasible_and_comparable(smooth, smooth_mapped):
+    from humrep_lab.mapping.optimize import MappingSettings, map_trajectory
+
+    r = map_trajectory(smooth.times, smooth.T_MC_H, smooth.T_EE_H,
+                       settings=MappingSettings(local_solver="slsqp"))
+    assert r.feasible and r.max_pos_err_mm < 1e-6
+    assert r.cost <= smooth_mapped.cost * 1.1            # within 10 % of the COBYLA optimum
+    with pytest.raises(ValueError, match="local_solver"):
+        MappingSettings(local_solver="newton")
