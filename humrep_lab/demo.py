@@ -39,7 +39,7 @@ def run_demo(out_dir: Path, n_toolframes: int = 36) -> dict:
     vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length or 0.30,
                                     n_rotations=n_toolframes // 3))
     sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels)
-    report = write_outputs(sweep, trial_path, out_dir)
+    report = write_outputs(sweep, trial_path, out_dir, humerus_length=traj.humerus_length)
     return {
         "trial": "CMU 14_14 jumping jacks, right humerus, 0-3.8 s",
         "frames": len(traj), "rate_hz": round(traj.rate, 3),

@@ -88,7 +88,7 @@ def _map(args: argparse.Namespace) -> int:
         results = list(sweep.results)
         results[sweep.best] = shaved
         sweep = SweepResult(results=tuple(results), labels=sweep.labels, best=sweep.best)
-    report = write_outputs(sweep, path, args.out)
+    report = write_outputs(sweep, path, args.out, humerus_length=traj.humerus_length)
     r = sweep.chosen
     line = {k: report[k] for k in ("file", "frames")}
     line.update({

@@ -58,7 +58,7 @@ def _map_one(path: str, out_dir: str, n_toolframes: int, side: str | None) -> di
         vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length or 0.30,
                                         n_rotations=n_toolframes // 3))
         sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels)
-        report = write_outputs(sweep, p, out_dir)
+        report = write_outputs(sweep, p, out_dir, humerus_length=traj.humerus_length)
     except HumrepError as exc:
         return {"file": path, "error": str(exc)}
     return {"file": path, "name": trial_name(p), "labels": list(vt.labels),

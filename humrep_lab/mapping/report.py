@@ -93,8 +93,12 @@ def read_warm_start(path: str | Path) -> tuple[np.ndarray, int]:
 
 
 def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Path,
-                  *, write_joints_when_infeasible: bool = False) -> dict:
-    """Write the chosen mapping's files into ``out_dir``; return the report written."""
+                  *, humerus_length: float | None = None,
+                  write_joints_when_infeasible: bool = False) -> dict:
+    """Write the chosen mapping's files into ``out_dir``; return the report written.
+
+    ``humerus_length`` (m, from the trial) is recorded for the later stages (the distal point
+    used by the subsampling)."""
     out = Path(out_dir)
     name = trial_name(trial_path)
     r = sweep.chosen
@@ -104,6 +108,7 @@ def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Pat
         "duration_s": float(r.times[-1] - r.times[0]),
         "toolframe_index": sweep.best,
         "toolframe_label": sweep.labels[sweep.best],
+        "humerus_length_m": humerus_length,
         **result_summary(r),
         "sweep": [{"toolframe_index": k, "label": lab, "feasible": x.feasible,
                    "cost": finite(x.cost, 4),
