@@ -50,8 +50,9 @@ class Motion:
     """A motion line ``J P[3] 0.024sec CNT100 ACC100 ;``.
 
     ``cnt`` is None for FINE, else the CNT value 0..100; ``acc`` the ACC option or None;
-    ``via`` the first position of a circular move (``C``); ``line`` the /MN line number
-    (1-based) it came from, for messages.
+    ``via`` the first position of a circular move (``C``); ``options`` any further motion
+    options verbatim, in order (``Wjnt``, ``Offset,PR[1]``, ...); ``line`` the /MN line number
+    (1-based) it came from, for messages only (not compared).
     """
 
     kind: MotionKind
@@ -61,21 +62,33 @@ class Motion:
     cnt: int | None = None
     acc: int | None = None
     via: int | None = None
-    line: int = 0
+    line: int = field(default=0, compare=False)
+    options: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class Instruction:
     """Any non-motion /MN line, kept verbatim without its number and the final `` ;``
-    (``UFRAME_NUM=0``, ``UTOOL_NUM=1``, ``WAIT 0.50(sec)``, ``! comment``, ``R[1]=5``, ...)."""
+    (``UFRAME_NUM=0``, ``UTOOL_NUM=1``, ``WAIT 0.50(sec)``, ``! comment``, ``R[1]=5``, ...).
+
+    Motion lines the model cannot hold (``J PR[1] R[1]% CNT R[2]``: position-register targets,
+    register or named speeds, CNT R[], CR/CD) are kept here too, starting with their motion
+    letter; ``line`` is for messages only (not compared).
+    """
 
     text: str
-    line: int = 0
+    line: int = field(default=0, compare=False)
 
 
 @dataclass(frozen=True)
 class TPProgram:
-    """A TP program: name, /ATTR fields, /MN body and /POS positions (by index)."""
+    """A TP program: name, /ATTR fields, /MN body and /POS positions (by index).
+
+    ``attributes`` holds /ATTR fields that differ from the writer's defaults (``OWNER``,
+    ``PROTECT``, TCD members such as ``PAUSE_REQUEST`` by their own names, unknown fields),
+    values verbatim without the final ``;``; ``comment`` and ``default_group`` have their own
+    fields, and PROG_SIZE, CREATE, MODIFIED, LINE_COUNT, MEMORY_SIZE are computed on writing.
+    """
 
     name: str
     body: tuple[Motion | Instruction, ...]
@@ -83,6 +96,7 @@ class TPProgram:
     comment: str = ""
     attributes: Mapping[str, str] = field(default_factory=dict)
     default_group: str = "1,*,*,*,*"
+    appl: tuple[str, ...] | None = None  # /APPL block lines verbatim; None = no /APPL section
 
     def motions(self) -> list[Motion]:
         """The motion lines, in program order."""
