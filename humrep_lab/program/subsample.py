@@ -1,0 +1,711 @@
+"""Subsampling a humerus trajectory into robot waypoints (seed_pipeline.md §7, Aliaj 2020 S5).
+
+A controller slows down on dense waypoints, so only a fraction ``keep`` of the frames (20 % by
+default: about 25 ms spacing at 200 Hz, the study's choice) is programmed. Three signals are
+derived from the humerus poses ``T_R_H`` (N, 4, 4), in any fixed frame (lab or robot base: every
+error below is invariant to a fixed rigid change of frame):
+
+* proximal: the origin (glenohumeral centre) relative to the first frame, ``p_i - p_0`` (m);
+* distal:   ``proximal_i - L * z_i`` with ``z_i`` the shaft axis and ``L`` the humerus length (m);
+* orientation: ``R_i R_0^T`` (active difference to the first frame), kept as unit quaternions.
+
+Shape errors of a segment between kept frames s < e (§7.2), for every frame k with s < k < e:
+
+* position: perpendicular distance of the point from the **infinite line** through the chord ends;
+* orientation: ``err = 1 - (q . q_p)^2 = |r - (r.u) u|^2``, where ``q = (w, r)`` is the quaternion
+  of ``R_k R_s^T`` and ``u`` the axis of ``R_e R_s^T``: the rotation left over after the best
+  rotation about the chord's axis, reported as the angle ``2 asin(sqrt(err))`` in deg (the
+  reference's ``acosd(1 - 2 err)`` without its round-off and complex values near 0).
+
+:func:`subsample_nonuniform` repeats the reference's greedy step: remove the interior frame whose
+removal gives the smallest **maximum of the three tied ranks** of the candidates' errors (each
+candidate's error is the maximum over the frames its removal would merge), ties to the first
+index, until ``floor((1 - keep) N)`` frames are gone. It returns the reference's selection exactly
+(``benchmarks/reference_subsample.py`` re-implements the O(N^2) loop and the tests compare them),
+but in near-linear time (measured exponent ~1.0 against the reference's 2.0):
+
+* a removal changes only its two neighbours' candidate errors; they alone are recomputed;
+* each metric keeps its candidates' errors in a blocked sorted list, so a value's doubled tied
+  rank ``#less + #less-or-equal + 1`` costs two bisections;
+* a lazy heap holds lower bounds of every candidate's score. A removal deletes three keys per
+  metric; deleting a key lowers another candidate's doubled rank by at most 2 and inserting never
+  lowers it, so a bound goes stale by at most a known drift per removal (tightened: keys far
+  above the winning ranks do not count, see ``_greedy``). Popping while a bound can still beat
+  the best exact score found gives the exact argmin, ties to the smallest index.
+
+Zero-length chords (the robot standing still, e.g. padded ends) make the reference's position
+error NaN (``u = 0 / 0``). By default (``zero_chord="point"``) the chord degenerates to its point:
+the error is the distance from that point, and for an identity chord rotation the whole rotation
+``R_k R_s^T`` counts. ``zero_chord="reference"`` keeps the reference's behaviour for comparison:
+NaN errors are left out of their metric's ranking (Matlab ``tiedrank`` keeps NaN as NaN), the
+score is the maximum of the remaining ranks (Matlab ``max`` ignores NaN), and an identity chord
+rotation takes the axis ``[0, 0, 1]`` (``rotm2axang``'s singular branch).
+
+:func:`subsample_uniform` is the reference's ``SubSampleUniform`` index pattern (§7.4).
+:func:`shape_errors` gives every frame's shape error w.r.t. its segment (§7.5; kept frames 0);
+:func:`path_errors` the time-parameterized error of the interpolated path (linear position, slerp
+rotation between kept waypoints, at the original times). :func:`quantize_durations` rounds
+segment durations to whole controller interpolation periods (ITP, 8 ms) by error diffusion.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from bisect import bisect_left, bisect_right, insort
+from dataclasses import dataclass, field
+from itertools import accumulate
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
+
+from humrep_lab.geometry import check_poses, interpolate_poses, log_so3
+
+Array = NDArray[np.float64]
+Indices = NDArray[np.intp]
+ZeroChord = Literal["point", "reference"]
+Method = Literal["nonuniform", "uniform"]
+
+DEFAULT_KEEP = 0.2
+"""Kept fraction of frames (the study's 20 %: ~25 ms spacing at 200 Hz)."""
+ITP_S = 0.008
+"""FANUC controller interpolation period (s)."""
+
+_ERROR_NAMES = ("proximal", "distal", "orientation")
+_LEVEL_FACTOR = 4  # H = 4 * winning score + 64
+_REBUILD_AT = 0.5
+_BLOCK = 256  # sorted-list block length: insert/delete cost ~ O(block + log N)
+
+
+# --------------------------------------------------------------------------------------------
+# signals and per-frame error arithmetic
+# --------------------------------------------------------------------------------------------
+def humerus_signals(T_R_H: ArrayLike, humerus_length: float) -> tuple[Array, Array, Array]:
+    """The reference's three subsampling signals (``extractComponents``, seed_pipeline.md §7.1).
+
+    Returns ``proximal`` (N, 3) m, ``p_i - p_0``; ``distal`` (N, 3) m, ``proximal_i - L z_i``;
+    and ``quat`` (N, 4), the unit quaternions ``[w, x, y, z]`` (w >= 0) of ``R_i R_0^T``.
+    ``T_R_H`` is the humerus pose in any fixed frame; ``humerus_length`` L in m.
+    """
+    T = check_poses(T_R_H, "T_R_H", stack=True)
+    if not np.isfinite(T).all():
+        raise ValueError("T_R_H: expected finite poses (fill or drop missing frames first)")
+    if not (math.isfinite(humerus_length) and humerus_length > 0):
+        raise ValueError(f"humerus_length: expected a finite length > 0 m, got {humerus_length!r}")
+    if len(T) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 4))
+    proximal = T[:, :3, 3] - T[0, :3, 3]
+    distal = proximal - humerus_length * T[:, :3, 2]
+    R_rel = T[:, :3, :3] @ T[0, :3, :3].T
+    quat = Rotation.from_matrix(R_rel).as_quat(scalar_first=True)
+    quat *= np.where(quat[:, :1] < 0, -1.0, 1.0)
+    return proximal, distal, quat
+
+
+def _signal_table(T_R_H: ArrayLike, humerus_length: float) -> Array:
+    """(N, 10) rows ``[proximal xyz, distal xyz, quat wxyz]`` (see :func:`humerus_signals`)."""
+    return np.concatenate(humerus_signals(T_R_H, humerus_length), axis=1)
+
+
+def _unit_chords(d: Array, fallback: Array) -> Array:
+    """Rows of ``d`` (M, 3) divided by their norm; zero rows become ``fallback`` (3,)."""
+    dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
+    n2 = dx * dx + dy * dy + dz * dz
+    zero = n2 == 0.0
+    n = np.sqrt(np.where(zero, 1.0, n2))
+    u = d / n[:, None]
+    u[zero] = fallback
+    return u
+
+
+def _perp_sq(v: Array, u: Array) -> Array:
+    """Squared distance of points ``v`` (M, 3) from the lines through 0 along unit ``u`` (M, 3).
+
+    Written component by component (no reductions) so that the scalar kernel
+    :func:`_chord_max_py` reproduces it bit for bit.
+    """
+    vx, vy, vz = v[:, 0], v[:, 1], v[:, 2]
+    ux, uy, uz = u[:, 0], u[:, 1], u[:, 2]
+    t = vx * ux + vy * uy + vz * uz
+    ex, ey, ez = vx - t * ux, vy - t * uy, vz - t * uz
+    return ex * ex + ey * ey + ez * ez
+
+
+def _rel_vec(qk: Array, qs: Array) -> Array:
+    """Vector part of ``q_k * conj(q_s)`` (quaternion of ``R_k R_s^T``), (M, 4) -> (M, 3)."""
+    ws, xs, ys, zs = qs[:, 0], qs[:, 1], qs[:, 2], qs[:, 3]
+    wk, xk, yk, zk = qk[:, 0], qk[:, 1], qk[:, 2], qk[:, 3]
+    return np.stack([ws * xk - wk * xs - (yk * zs - zk * ys),
+                     ws * yk - wk * ys - (zk * xs - xk * zs),
+                     ws * zk - wk * zs - (xk * ys - yk * xs)], axis=1)
+
+
+def _fallbacks(zero_chord: ZeroChord) -> tuple[Array, Array]:
+    """Unit vectors used for a zero position chord and an identity chord rotation."""
+    if zero_chord == "point":
+        return np.zeros(3), np.zeros(3)          # distance to the point; the whole rotation
+    if zero_chord == "reference":
+        return np.full(3, np.nan), np.array([0.0, 0.0, 1.0])
+    raise ValueError(f"zero_chord: expected 'point' or 'reference', got {zero_chord!r}")
+
+
+def _segment_samples(S: Array, starts: Indices, ends: Indices,
+                     zero_chord: ZeroChord) -> tuple[Indices, Indices, Array]:
+    """Per-frame shape errors of frames strictly inside segments ``(starts[j], ends[j])``.
+
+    Returns the frame indices k, their segment numbers j and (M, 3) errors ``[proximal
+    distance^2 (m^2), distal distance^2 (m^2), orientation err (1 - (q.q_p)^2)]``.
+    """
+    starts = np.asarray(starts, dtype=np.intp)
+    ends = np.asarray(ends, dtype=np.intp)
+    counts = np.maximum(ends - starts - 1, 0)
+    seg = np.repeat(np.arange(len(starts)), counts)
+    first = np.cumsum(counts) - counts
+    k = starts[seg] + 1 + (np.arange(len(seg)) - first[seg])
+    pos_fb, rot_fb = _fallbacks(zero_chord)
+    A, B, K = S[starts], S[ends], S[k]
+    out = np.empty((len(k), 3))
+    for m, c in enumerate((0, 3)):
+        u = _unit_chords(B[:, c:c + 3] - A[:, c:c + 3], pos_fb)
+        out[:, m] = _perp_sq(K[:, c:c + 3] - A[seg, c:c + 3], u[seg])
+    u = _unit_chords(_rel_vec(B[:, 6:10], A[:, 6:10]), rot_fb)
+    out[:, 2] = _perp_sq(_rel_vec(K[:, 6:10], A[seg, 6:10]), u[seg])
+    return k, seg, out
+
+
+def _chord_max(S: Array, starts: Indices, ends: Indices, zero_chord: ZeroChord) -> Array:
+    """Candidate errors (M, 3): per segment the max over its inner frames of ``[proximal m,
+    distal m, orientation err]`` (positions as distances; each segment needs an inner frame)."""
+    counts = np.asarray(ends) - np.asarray(starts) - 1
+    if len(counts) == 0:
+        return np.zeros((0, 3))
+    if np.any(counts < 1):
+        raise ValueError("segments: every candidate segment needs an inner frame")
+    _, _, e = _segment_samples(S, starts, ends, zero_chord)
+    out = np.maximum.reduceat(e, np.cumsum(counts) - counts, axis=0)
+    out[:, :2] = np.sqrt(out[:, :2])
+    return out
+
+
+def _chord_max_py(rows: list[list[float]], s: int, e: int,
+                  ref: bool) -> tuple[float, float, float]:
+    """Scalar twin of :func:`_chord_max` for one segment (same operations in the same order)."""
+    sqrt = math.sqrt
+    A, B = rows[s], rows[e]
+    us = []
+    for c in (0, 3):
+        dx, dy, dz = B[c] - A[c], B[c + 1] - A[c + 1], B[c + 2] - A[c + 2]
+        n2 = dx * dx + dy * dy + dz * dz
+        if n2 == 0.0:
+            us.append(None if ref else (0.0, 0.0, 0.0))
+        else:
+            n = sqrt(n2)
+            us.append((dx / n, dy / n, dz / n))
+    ws, xs, ys, zs = A[6], A[7], A[8], A[9]
+    we, xe, ye, ze = B[6], B[7], B[8], B[9]
+    ax = ws * xe - we * xs - (ye * zs - ze * ys)
+    ay = ws * ye - we * ys - (ze * xs - xe * zs)
+    az = ws * ze - we * zs - (xe * ys - ye * xs)
+    n2 = ax * ax + ay * ay + az * az
+    if n2 == 0.0:
+        rx_, ry_, rz_ = (0.0, 0.0, 1.0) if ref else (0.0, 0.0, 0.0)
+    else:
+        n = sqrt(n2)
+        rx_, ry_, rz_ = ax / n, ay / n, az / n
+    out = [0.0, 0.0, 0.0]
+    for m, c in enumerate((0, 3)):
+        u = us[m]
+        if u is None:
+            out[m] = math.nan
+            continue
+        ux, uy, uz = u
+        sx, sy, sz = A[c], A[c + 1], A[c + 2]
+        best = 0.0
+        for k in range(s + 1, e):
+            K = rows[k]
+            vx, vy, vz = K[c] - sx, K[c + 1] - sy, K[c + 2] - sz
+            t = vx * ux + vy * uy + vz * uz
+            ex, ey, ez = vx - t * ux, vy - t * uy, vz - t * uz
+            d2 = ex * ex + ey * ey + ez * ez
+            if d2 > best:
+                best = d2
+        out[m] = sqrt(best)
+    best = 0.0
+    for k in range(s + 1, e):
+        K = rows[k]
+        wk, xk, yk, zk = K[6], K[7], K[8], K[9]
+        vx = ws * xk - wk * xs - (yk * zs - zk * ys)
+        vy = ws * yk - wk * ys - (zk * xs - xk * zs)
+        vz = ws * zk - wk * zs - (xk * ys - yk * xs)
+        t = vx * rx_ + vy * ry_ + vz * rz_
+        ex, ey, ez = vx - t * rx_, vy - t * ry_, vz - t * rz_
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 > best:
+            best = d2
+    out[2] = best
+    return out[0], out[1], out[2]
+
+
+# --------------------------------------------------------------------------------------------
+# the greedy removal
+# --------------------------------------------------------------------------------------------
+def removal_count(n: int, keep: float) -> int:
+    """Frames the reference removes from ``n``: ``floor((1 - keep) * n)`` in double precision.
+
+    This is the trip count of Matlab's ``for i = 1:framesToRemove`` (for an integer start and
+    unit step the colon operator floors the end value, without tolerance), e.g. 8 for n = 10,
+    keep = 0.2 and 0 (not 1) for n = 10, keep = 0.9, since 1 - 0.9 < 0.1 in binary.
+    """
+    if not (0.0 < keep <= 1.0):
+        raise ValueError(f"keep: expected a kept fraction in (0, 1], got {keep!r}")
+    return max(0, math.floor((1.0 - keep) * n))
+
+
+class _RankedValues:
+    """A sorted multiset of floats in blocks (a minimal sorted list) with tied ranks.
+
+    ``twice_rank(v)`` is ``2 * tiedrank`` of a value v present in the multiset:
+    ``#(< v) + #(<= v) + 1``, an integer (Matlab ``tiedrank``: ties share their mean rank).
+    """
+
+    __slots__ = ("_blocks", "_maxes", "_offsets", "_total")
+
+    def __init__(self, values: list[float]) -> None:
+        values = sorted(values)
+        self._blocks = [values[i:i + _BLOCK] for i in range(0, len(values), _BLOCK)]
+        self._maxes = [b[-1] for b in self._blocks]
+        self._offsets = list(accumulate(map(len, self._blocks), initial=0))
+        self._total = len(values)
+
+    def twice_rank(self, v: float) -> int:
+        maxes, blocks = self._maxes, self._blocks
+        j = bisect_left(maxes, v)
+        if j == len(maxes):
+            return 2 * self._total + 1
+        offsets = self._offsets
+        if offsets is None:
+            offsets = self._offsets = list(accumulate(map(len, blocks), initial=0))
+        lt = offsets[j] + bisect_left(blocks[j], v)
+        j = bisect_right(maxes, v, j)
+        le = self._total if j == len(maxes) else offsets[j] + bisect_right(blocks[j], v)
+        return lt + le + 1
+
+    def add(self, v: float) -> None:
+        blocks, maxes = self._blocks, self._maxes
+        if not blocks:
+            blocks.append([v])
+            maxes.append(v)
+        else:
+            j = min(bisect_left(maxes, v), len(maxes) - 1)
+            blk = blocks[j]
+            insort(blk, v)
+            maxes[j] = blk[-1]
+            if len(blk) > 2 * _BLOCK:
+                blocks[j:j + 1] = [blk[:_BLOCK], blk[_BLOCK:]]
+                maxes[j:j + 1] = [blk[_BLOCK - 1], blk[-1]]
+        self._total += 1
+        self._offsets = None
+
+    def value_at(self, k: int) -> float:
+        """The k-th smallest value (0-based); +inf past the end."""
+        if k >= self._total:
+            return math.inf
+        offsets = self._offsets
+        if offsets is None:
+            offsets = self._offsets = list(accumulate(map(len, self._blocks), initial=0))
+        j = bisect_right(offsets, k) - 1
+        return self._blocks[j][k - offsets[j]]
+
+    def remove(self, v: float) -> None:
+        j = bisect_left(self._maxes, v)
+        blk = self._blocks[j]
+        del blk[bisect_left(blk, v)]
+        if blk:
+            self._maxes[j] = blk[-1]
+        else:
+            del self._blocks[j], self._maxes[j]
+        self._total -= 1
+        self._offsets = None
+
+
+def _initial_scores(err: list[list[float]], live: list[int]) -> list[int]:
+    """Exact scores ``2 * max tied rank`` of the candidates ``live`` (vectorized)."""
+    score = np.zeros(len(live), dtype=np.int64)
+    for col in err:
+        v = np.asarray(col)[live]
+        nan = np.isnan(v)
+        sv = np.sort(v[~nan])
+        r2 = np.searchsorted(sv, v, "left") + np.searchsorted(sv, v, "right") + 1
+        score = np.maximum(score, np.where(nan, 0, r2))
+    return score.tolist()
+
+
+def _greedy(S: Array, n_remove: int, zero_chord: ZeroChord) -> Indices:
+    """Kept indices after ``n_remove`` greedy removals (requires n_remove <= N - 2).
+
+    Scores are ``2 * max tied rank`` (integers), exactly the reference's order. Exactness of the
+    lazy heap: a removal deletes at most three keys per metric (the winner's, the two neighbours'
+    old errors) and inserts two. Deleting a key at doubled rank rho lowers another candidate's
+    doubled rank by at most 2, and only if that rank is at least rho (so never below rho - 2);
+    an insertion never lowers it. With D the running sum of ``2 * max_m (#deletions in metric
+    m at doubled rank < H)``, a candidate last evaluated at score s when D was D0 now has a score
+    of at least ``min(H - 2, s + D0 - D)``. The heap is ordered by ``s + D0``; popping while that
+    lower bound can still beat the best exact score found gives the exact argmin (smallest
+    score, then smallest index). H is kept well above the winning scores (rebuilt if needed).
+    """
+    n = len(S)
+    if n_remove == 0:
+        return np.arange(n, dtype=np.intp)
+    ref = zero_chord == "reference"
+    inner = np.arange(1, n - 1)
+    E = _chord_max(S, inner - 1, inner + 1, zero_chord)
+    err: list[list[float]] = [[math.nan] * n for _ in range(3)]
+    for m in range(3):
+        err[m][1:n - 1] = E[:, m].tolist()
+    sets = [_RankedValues([v for v in col[1:n - 1] if v == v]) for col in err]
+    ranks = [st.twice_rank for st in sets]
+    hot = [2] * n                # metric that gave a candidate's score last time (checked first)
+
+    def exact(i: int) -> int:
+        score = 0
+        for m in (0, 1, 2):
+            x = err[m][i]
+            if x == x:
+                r = ranks[m](x)
+                if r > score:
+                    score, hot[i] = r, m
+        return score
+
+    M = n + 1                    # heap entries are ints ``key * M + index``: (key, index) order
+    live = [-1] * n              # the live entry of each candidate (others are stale)
+    prev = list(range(-1, n - 1))
+    nxt = list(range(1, n + 1))
+    last = n - 1
+
+    def rebuild(best_score: int) -> tuple[list[int], int]:
+        """Exact scores of all candidates; a new level H well above the winning score."""
+        ids, i = [], nxt[0]
+        while i != last:
+            ids.append(i)
+            i = nxt[i]
+        scores = _initial_scores(err, ids)
+        level = _LEVEL_FACTOR * max(best_score, min(scores)) + 64
+        h = [min(sc, level - 2) * M + i for sc, i in zip(scores, ids, strict=True)]
+        for entry, i in zip(h, ids, strict=True):
+            live[i] = entry
+        heapq.heapify(h)
+        return h, level
+
+    heap, level = rebuild(0)
+    drift = 0
+    rows = S.tolist()
+    pop, push = heapq.heappop, heapq.heappush
+    for _ in range(n_remove):
+        best_score, best = 1 << 62, n
+        cap = level - 2
+        seen: list[int] = []             # (lower bound of) score * M + index, to push back
+        while heap:
+            entry = heap[0]
+            key, i = divmod(entry, M)
+            lb = key - drift
+            if lb > best_score or (lb == best_score and i > best):
+                break
+            pop(heap)
+            if entry != live[i]:
+                continue                      # stale: removed or re-keyed since
+            m = hot[i]
+            sc = ranks[m](err[m][i])
+            if sc < best_score or (sc == best_score and i < best):
+                for m2 in (0, 1, 2):          # the other two metrics
+                    if m2 != m:
+                        x = err[m2][i]
+                        if x == x:
+                            r = ranks[m2](x)
+                            if r > sc:
+                                sc, hot[i] = r, m2
+                if sc < best_score or (sc == best_score and i < best):
+                    best_score, best = sc, i
+            seen.append(min(sc, cap) * M + i)  # sc: exact, or a lower bound that cannot win
+        for entry in seen:
+            i = entry % M
+            if i != best:
+                entry += drift * M
+                live[i] = entry
+                push(heap, entry)
+        w = best
+        live[w] = -1
+        a, b = prev[w], nxt[w]
+        nxt[a], prev[b] = b, a
+        # a key above tau_m has a doubled rank >= H throughout this removal's updates (at most
+        # two deletions below it happen first: its count of smaller keys stays >= H/2 + 1 - 2)
+        tau = [st.value_at(level // 2 + 2) for st in sets]
+        low = [0, 0, 0]
+        for m, st in enumerate(sets):
+            x = err[m][w]
+            if x == x:
+                st.remove(x)
+                low[m] += 1                   # the winner's ranks are <= its score < H
+        changed = []
+        for c, s, e in ((a, prev[a], b), (b, a, nxt[b])):
+            if c == 0 or c == last:
+                continue
+            new = _chord_max_py(rows, s, e, ref)
+            for m, st in enumerate(sets):
+                old, x = err[m][c], new[m]
+                # replacing old by x lowers others' doubled ranks only if x > old, by at most 2
+                # and only for ranks >= old's (which stay >= H - 2 if old's rank is >= H)
+                if old == old:
+                    if not (x <= old) and old <= tau[m]:
+                        low[m] += 1
+                    st.remove(old)
+                err[m][c] = x
+                if x == x:
+                    st.add(x)
+            changed.append(c)
+        drift += 2 * max(low)
+        for c in changed:                  # a lower bound: the rank in its usual max metric
+            m = hot[c]
+            x = err[m][c]
+            entry = (min(ranks[m](x) if x == x else 0, level - 2) + drift) * M + c
+            live[c] = entry
+            push(heap, entry)
+        if best_score >= _REBUILD_AT * level:    # keep H well above the winning scores
+            (heap, level), drift = rebuild(best_score), 0
+    kept = [0]
+    while kept[-1] != last:
+        kept.append(nxt[kept[-1]])
+    return np.asarray(kept, dtype=np.intp)
+
+
+def subsample_nonuniform(T_R_H: ArrayLike, humerus_length: float, keep: float = DEFAULT_KEEP,
+                         *, zero_chord: ZeroChord = "point") -> Indices:
+    """0-based kept frame indices of the reference's non-uniform subsampling (§7.3).
+
+    ``T_R_H`` (N, 4, 4) humerus poses in any fixed frame, ``humerus_length`` in m, ``keep`` the
+    kept fraction in (0, 1]. ``N - removal_count(N, keep)`` frames are kept, the first and the
+    last always (the count is capped at ``N - 2``; the reference would then drop end frames).
+    ``zero_chord`` chooses how zero-length chords are measured (module docstring).
+    """
+    S = _signal_table(T_R_H, humerus_length)
+    _fallbacks(zero_chord)
+    n_remove = min(removal_count(len(S), keep), max(len(S) - 2, 0))
+    return _greedy(S, n_remove, zero_chord)
+
+
+def subsample_uniform(n: int, every: int) -> Indices:
+    """0-based indices of the reference's uniform pattern ``SubSampleUniform(n, every)`` (§7.4).
+
+    Every ``every``-th frame, the first and last frames kept, and the remainder split between
+    the first and the last step (left gets the larger half)::
+
+        >>> np.diff(subsample_uniform(100, 5))[[0, 1, -2, -1]].tolist()
+        [7, 5, 5, 7]
+        >>> set(np.diff(subsample_uniform(101, 5)).tolist())
+        {5}
+
+    Where that pattern would not increase (n < 2 every + 2), the indices
+    ``0, every, 2 every, ..., n - 1`` are returned instead.
+    """
+    if every < 1:
+        raise ValueError(f"every: expected an integer >= 1, got {every!r}")
+    if n < 1:
+        raise ValueError(f"n: expected at least one frame, got {n!r}")
+    if n <= 2:
+        return np.arange(n, dtype=np.intp)
+    rem = (n - 2 - (every - 1)) % every       # Python % = Matlab mod for every > 0
+    left, right = (rem // 2, rem // 2) if rem % 2 == 0 else ((rem - 1) // 2 + 1, (rem - 1) // 2)
+    second_last = n - every - right           # 1-based, as in the reference
+    idx = [1, 1 + left + every]
+    while idx[-1] < second_last - every:
+        idx.append(idx[-1] + every)
+    idx += [second_last, n]
+    out = np.asarray(idx, dtype=np.intp) - 1
+    if np.any(np.diff(out) <= 0) or out[0] != 0:
+        out = np.unique(np.r_[np.arange(0, n, every), n - 1]).astype(np.intp)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# error report
+# --------------------------------------------------------------------------------------------
+def _check_indices(indices: ArrayLike, n: int) -> Indices:
+    idx = np.asarray(indices)
+    if idx.ndim != 1 or len(idx) < 1 or not np.issubdtype(idx.dtype, np.integer):
+        raise ValueError(f"indices: expected a 1-D array of integer frame indices, got "
+                         f"{idx.dtype} {idx.shape}")
+    if idx[0] != 0 or idx[-1] != n - 1 or np.any(np.diff(idx) <= 0):
+        raise ValueError(f"indices: expected strictly increasing indices from 0 to {n - 1}")
+    return idx.astype(np.intp)
+
+
+def _twist_deg(err: Array) -> Array:
+    return np.degrees(2.0 * np.arcsin(np.sqrt(np.clip(err, 0.0, 1.0))))
+
+
+def shape_errors(T_R_H: ArrayLike, humerus_length: float, indices: ArrayLike, *,
+                 zero_chord: ZeroChord = "point") -> Array:
+    """Per-frame shape errors (N, 3) ``[proximal m, distal m, orientation deg]`` (§7.5).
+
+    Frame k inside the segment of kept frames s < k < e gets its distance from the chord line
+    of each position signal and the angle of its rotation left after the best rotation about the
+    chord's axis; kept frames get 0 (``computeSubSamplingError``).
+    """
+    S = _signal_table(T_R_H, humerus_length)
+    idx = _check_indices(indices, len(S))
+    out = np.zeros((len(S), 3))
+    k, _, e = _segment_samples(S, idx[:-1], idx[1:], zero_chord)
+    out[k, :2] = np.sqrt(e[:, :2])
+    out[k, 2] = _twist_deg(e[:, 2])
+    return out
+
+
+def path_errors(times: ArrayLike, T_R_H: ArrayLike, humerus_length: float,
+                indices: ArrayLike) -> Array:
+    """Time-parameterized errors (N, 3) ``[proximal m, distal m, rotation deg]``.
+
+    The kept waypoints are interpolated at the original ``times`` (s, strictly increasing) with
+    linear position and slerp rotation (``geometry.interpolate_poses``); each frame's error is the
+    distance between interpolated and original humeral head centre (proximal) and distal point
+    (``p - L z``), and the angle of ``R_interp^T R``. Kept frames get 0.
+    """
+    T = check_poses(T_R_H, "T_R_H", stack=True)
+    t = np.asarray(times, dtype=float)
+    if t.shape != (len(T),):
+        raise ValueError(f"times: expected ({len(T)},), got {t.shape}")
+    idx = _check_indices(indices, len(T))
+    That = interpolate_poses(t[idx], T[idx], t)
+    That[idx] = T[idx]
+    dp = That[:, :3, 3] - T[:, :3, 3]
+    dd = dp - humerus_length * (That[:, :3, 2] - T[:, :3, 2])
+    dR = log_so3(np.swapaxes(That[:, :3, :3], 1, 2) @ T[:, :3, :3])
+    return np.stack([np.linalg.norm(dp, axis=1), np.linalg.norm(dd, axis=1),
+                     np.degrees(np.linalg.norm(dR, axis=1))], axis=1)
+
+
+def error_summary(errors: ArrayLike, indices: ArrayLike) -> dict[str, float]:
+    """Max and RMS of per-frame errors (N, 3) ``[m, m, deg]`` in mm and deg.
+
+    RMS is over the frames that are not kept (kept frames are 0 by construction; the reference's
+    ``processAllSubsamplingErrors`` drops zeros for the same reason). Keys:
+    ``{proximal,distal}_{max,rms}_mm``, ``orientation_{max,rms}_deg``.
+    """
+    e = np.asarray(errors, dtype=float)
+    if e.ndim != 2 or e.shape[1] != 3:
+        raise ValueError(f"errors: expected (N, 3), got {e.shape}")
+    idx = _check_indices(indices, len(e))
+    inner = np.ones(len(e), dtype=bool)
+    inner[idx] = False
+    out: dict[str, float] = {}
+    for m, name in enumerate(_ERROR_NAMES):
+        scale, unit = (1.0, "deg") if m == 2 else (1e3, "mm")
+        col = scale * e[:, m]
+        out[f"{name}_max_{unit}"] = float(col.max()) if len(col) else 0.0
+        out[f"{name}_rms_{unit}"] = (float(np.sqrt(np.mean(col[inner] ** 2)))
+                                     if inner.any() else 0.0)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class SubsampleErrors:
+    """Per-frame subsampling errors, each (N, 3) ``[proximal m, distal m, orientation deg]``.
+
+    ``shape``: the reference's shape-only errors (:func:`shape_errors`); ``path``: errors of the
+    time-parameterized interpolated path (:func:`path_errors`).
+    """
+
+    shape: Array
+    path: Array
+    indices: Indices = field(repr=False)
+
+    def summary(self) -> dict[str, float]:
+        """:func:`error_summary` of both, keys prefixed ``shape_`` and ``path_``."""
+        out = {f"shape_{k}": v for k, v in error_summary(self.shape, self.indices).items()}
+        out.update({f"path_{k}": v for k, v in error_summary(self.path, self.indices).items()})
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class SubsampleResult:
+    """Kept waypoints of a trajectory: 0-based ``indices``, how they were chosen, their errors.
+
+    ``keep_fraction`` is the achieved fraction ``len(indices) / N``.
+    """
+
+    indices: Indices
+    method: Method
+    keep_fraction: float
+    errors: SubsampleErrors
+
+
+def subsample(times: ArrayLike, T_R_H: ArrayLike, humerus_length: float, *,
+              method: Method = "nonuniform", keep: float = DEFAULT_KEEP,
+              zero_chord: ZeroChord = "point") -> SubsampleResult:
+    """Choose waypoints and report their errors.
+
+    ``method="nonuniform"``: :func:`subsample_nonuniform` with ``keep``; ``"uniform"``:
+    :func:`subsample_uniform` with ``every = round(1 / keep)``. ``times`` in s (N,), ``T_R_H``
+    (N, 4, 4) in any fixed frame, ``humerus_length`` in m.
+    """
+    T = check_poses(T_R_H, "T_R_H", stack=True)
+    if method == "nonuniform":
+        idx = subsample_nonuniform(T, humerus_length, keep, zero_chord=zero_chord)
+    elif method == "uniform":
+        removal_count(len(T), keep)  # validates keep
+        idx = subsample_uniform(len(T), max(1, round(1.0 / keep)))
+    else:
+        raise ValueError(f"method: expected 'nonuniform' or 'uniform', got {method!r}")
+    errors = SubsampleErrors(shape=shape_errors(T, humerus_length, idx, zero_chord=zero_chord),
+                             path=path_errors(times, T, humerus_length, idx), indices=idx)
+    return SubsampleResult(indices=idx, method=method, keep_fraction=len(idx) / len(T),
+                           errors=errors)
+
+
+# --------------------------------------------------------------------------------------------
+# segment timing on the controller's interpolation grid
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class QuantizedDurations:
+    """Segment durations rounded to whole interpolation periods.
+
+    ``ticks`` (M,) int, ``durations_s = ticks * itp_s``; ``time_error_s`` (M,) is the error of
+    each waypoint's programmed time, ``cumsum(durations_s) - cumsum(requested)``.
+    """
+
+    ticks: NDArray[np.int64]
+    durations_s: Array
+    itp_s: float
+    time_error_s: Array
+
+    @property
+    def max_time_error_s(self) -> float:
+        """Largest absolute waypoint timing error (s); at most ``itp_s / 2`` unless forced."""
+        return float(np.abs(self.time_error_s).max()) if len(self.time_error_s) else 0.0
+
+
+def quantize_durations(durations_s: ArrayLike, itp_s: float = ITP_S, *,
+                       min_ticks: int = 1) -> QuantizedDurations:
+    """Round segment durations (s) to whole ITP ticks without drift (error diffusion).
+
+    Waypoint k is programmed at ``round(C_k / itp) * itp`` with ``C_k`` the requested cumulative
+    time, so every waypoint is within half a tick of its requested time and the total duration
+    is preserved to half a tick. A segment is never shorter than ``min_ticks``; where requested
+    durations are shorter than that (e.g. neighbouring 5 ms frames kept), the extra time is
+    recovered by the following segments and the bound can be exceeded temporarily.
+    """
+    d = np.asarray(durations_s, dtype=float)
+    if d.ndim != 1 or not np.isfinite(d).all() or np.any(d < 0):
+        raise ValueError("durations_s: expected a 1-D array of finite durations >= 0 s")
+    if not (math.isfinite(itp_s) and itp_s > 0):
+        raise ValueError(f"itp_s: expected a period > 0 s, got {itp_s!r}")
+    target = np.cumsum(d) / itp_s
+    ticks = np.empty(len(d), dtype=np.int64)
+    done = 0
+    for k, c in enumerate(np.floor(target + 0.5).astype(np.int64).tolist()):
+        q = max(c, done + min_ticks)
+        ticks[k] = q - done
+        done = q
+    durations = ticks * itp_s
+    return QuantizedDurations(ticks=ticks, durations_s=durations, itp_s=float(itp_s),
+                              time_error_s=np.cumsum(durations) - np.cumsum(d))
