@@ -685,7 +685,8 @@ class QuantizedDurations:
 
 
 def quantize_durations(durations_s: ArrayLike, itp_s: float = ITP_S, *,
-                       min_ticks: int = 1) -> QuantizedDurations:
+                       min_ticks: int = 1,
+                       min_durations_s: ArrayLike | None = None) -> QuantizedDurations:
     """Round segment durations (s) to whole ITP ticks without drift (error diffusion).
 
     Waypoint k is programmed at ``round(C_k / itp) * itp`` with ``C_k`` the requested cumulative
@@ -693,6 +694,9 @@ def quantize_durations(durations_s: ArrayLike, itp_s: float = ITP_S, *,
     is preserved to half a tick. A segment is never shorter than ``min_ticks``; where requested
     durations are shorter than that (e.g. neighbouring 5 ms frames kept), the extra time is
     recovered by the following segments and the bound can be exceeded temporarily.
+    ``min_durations_s`` (M,) raises each segment's floor to whole ticks at or above it (e.g. the
+    time its joint motion needs at the speed limits), so rounding never makes a segment faster
+    than allowed; time lost that way is recovered by later segments where they have slack.
     """
     d = np.asarray(durations_s, dtype=float)
     if d.ndim != 1 or not np.isfinite(d).all() or np.any(d < 0):
@@ -700,10 +704,16 @@ def quantize_durations(durations_s: ArrayLike, itp_s: float = ITP_S, *,
     if not (math.isfinite(itp_s) and itp_s > 0):
         raise ValueError(f"itp_s: expected a period > 0 s, got {itp_s!r}")
     target = np.cumsum(d) / itp_s
+    floor = np.full(len(d), int(min_ticks), dtype=np.int64)
+    if min_durations_s is not None:
+        m = np.asarray(min_durations_s, dtype=float)
+        if m.shape != d.shape or not np.isfinite(m).all() or np.any(m < 0):
+            raise ValueError(f"min_durations_s: expected {d.shape} finite values >= 0 s")
+        floor = np.maximum(floor, np.ceil(m / itp_s - 1e-9).astype(np.int64))
     ticks = np.empty(len(d), dtype=np.int64)
     done = 0
     for k, c in enumerate(np.floor(target + 0.5).astype(np.int64).tolist()):
-        q = max(c, done + min_ticks)
+        q = max(c, done + int(floor[k]))
         ticks[k] = q - done
         done = q
     durations = ticks * itp_s

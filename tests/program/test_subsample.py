@@ -274,3 +274,18 @@ def test_quantize_durations_short_segments_recover():
     assert abs(q.time_error_s[-1]) <= 0.004 + 1e-12      # ... and recovered
     with pytest.raises(ValueError, match="durations_s"):
         quantize_durations([0.01, -0.01])
+
+
+def test_quantize_durations_respects_per_segment_minimum_durations():
+    from humrep_lab.program.subsample import quantize_durations
+
+    d = np.full(10, 0.020)                 # 20 ms segments on an 8 ms grid
+    free = quantize_durations(d, 0.008)
+    assert free.durations_s.min() < 0.020 - 1e-12          # error diffusion shortens some
+    need = np.full(10, 0.0185)
+    q = quantize_durations(d, 0.008, min_durations_s=need)
+    assert np.all(q.durations_s >= need - 1e-12)           # never faster than needed
+    np.testing.assert_allclose(q.durations_s / 0.008, np.round(q.durations_s / 0.008), atol=1e-9)
+    assert q.durations_s.sum() >= d.sum() - 1e-12
+    with pytest.raises(ValueError, match="min_durations_s"):
+        quantize_durations(d, 0.008, min_durations_s=np.zeros(3))
