@@ -33,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     from humrep_lab import demo
     from humrep_lab.mapping import cli as mapping_cli
     from humrep_lab.motion import cli as motion_cli
+    from humrep_lab.program import cli as program_cli
     from humrep_lab.robot import cli as robot_cli
 
     parser = _Parser(prog="humrep", description=__doc__.splitlines()[0])
@@ -42,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     robot_cli.register(sub)
     motion_cli.register(sub)
     mapping_cli.register(sub)
+    program_cli.register(sub)
     demo.register(sub)
     return parser
 

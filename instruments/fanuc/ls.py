@@ -832,7 +832,13 @@ def parse_ls(text: str, path: str | Path | None = None) -> TPProgram:
 
 def load_ls(path: str | Path) -> TPProgram:
     """Read and parse an .LS file (UTF-8/ASCII; other bytes are read as Latin-1)."""
-    data = Path(path).read_bytes()
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise InputFormatError("no such file", path=path) from None
+    except IsADirectoryError:
+        raise InputFormatError("a folder, not a program", path=path,
+                               expected="an .LS file") from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:

@@ -1,0 +1,235 @@
+"""``humrep program`` (build), ``humrep program check`` (validate) and ``humrep simulate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from humrep_lab import __version__
+from humrep_lab.errors import InputFormatError
+from humrep_lab.fileio import atomic_path, atomic_write
+
+
+def _mapping_source(source: Path, args: argparse.Namespace):
+    """(name, times, q, T_EE_H, humerus_length, mapping_json or None) from a mapping folder,
+    a ``.joints.parquet`` or a ``.joints.txt`` (with --rate, --toolframe, --humerus-length)."""
+    from humrep_lab.motion.formats.seed import read_joints, read_tool_frames
+
+    report, jpath = None, source
+    if source.is_dir():
+        found = sorted(source.glob("*.mapping.json"))
+        if len(found) != 1:
+            raise InputFormatError(f"{len(found)} mapping reports in the folder", path=source,
+                                   expected="exactly one <name>.mapping.json")
+        report_path = found[0]
+        report = json.loads(report_path.read_text())
+        name = report_path.name[: -len(".mapping.json")]
+        jpath = source / f"{name}.joints.parquet"
+        if not jpath.exists():
+            raise InputFormatError("no joint trajectory beside the report", path=jpath,
+                                   expected="a feasible mapping (humrep map writes it)")
+    name = jpath.name.split(".joints.")[0] if ".joints." in jpath.name else jpath.stem
+    if jpath.name.endswith(".joints.parquet"):
+        try:
+            frame = pd.read_parquet(jpath)
+            times = frame["t"].to_numpy(float)
+            q = frame[[f"q{k}" for k in range(1, 7)]].to_numpy(float)
+        except (OSError, KeyError, ValueError) as exc:
+            raise InputFormatError(f"not a joint trajectory ({exc})", path=jpath,
+                                   expected="columns t, q1..q6") from None
+    elif jpath.name.endswith(".txt"):
+        if not jpath.exists():
+            raise InputFormatError("no such file", path=jpath)
+        q = read_joints(jpath)
+        times = np.arange(len(q)) / args.rate
+    else:
+        raise InputFormatError("unknown input", path=jpath,
+                               expected="a mapping folder, <name>.joints.parquet or .joints.txt")
+    if report is not None:
+        T_EE_H = np.array(report["T_EE_H"], dtype=float)
+        length = report.get("humerus_length_m") or args.humerus_length
+    else:
+        T_EE_H = read_tool_frames(args.toolframe)[0] if args.toolframe else np.eye(4)
+        length = args.humerus_length
+    return name, times, q, T_EE_H, float(length), report
+
+
+def _program(args: argparse.Namespace) -> int:
+    if args.items[0] == "check":
+        if len(args.items) != 2:
+            raise InputFormatError("expected one program", field="check",
+                                   expected="humrep program check FILE.LS")
+        return _check(Path(args.items[1]))
+    if len(args.items) != 1:
+        raise InputFormatError(f"{len(args.items)} inputs", field="MAPPING_DIR_OR_JOINTS",
+                               expected="one mapping folder or joints file")
+    from humrep_lab.program.motion_program import ProgramSettings, build_program, to_tp
+    from instruments.fanuc.ls import program_name, save_ls, validate
+
+    source = Path(args.items[0])
+    name, times, q, T_EE_H, length, report = _mapping_source(source, args)
+    settings = ProgramSettings(keep=args.keep, uniform=args.uniform, cnt=args.cnt,
+                               timing=args.timing, move=args.move,
+                               speed_multiplier=args.multiplier, utool=args.utool,
+                               uframe=args.uframe, itp_quantize=not args.no_itp)
+    prog_name = args.name or program_name(name)
+    mp = build_program(times, q, T_EE_H, length, prog_name, settings)
+    main, init = to_tp(mp)
+    check = validate(main, init=init)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    if check.ok:
+        written = [save_ls(init, out).name, save_ls(main, out, init=init).name]
+    summary = {
+        "name": prog_name, "source": str(source), "files": written,
+        "valid": check.ok, "problems": [str(p) for p in check.problems],
+        "frames": len(times), "points_kept": len(mp.q),
+        "keep_fraction": round(len(mp.q) / len(times), 4),
+        "method": mp.subsample.method,
+        "programmed_duration_s": round(float(mp.durations_s.sum()), 6),
+        "segment_ms": {"min": round(float(mp.durations_s.min()) * 1e3, 3),
+                       "max": round(float(mp.durations_s.max()) * 1e3, 3),
+                       "mean": round(float(mp.durations_s.mean()) * 1e3, 3)},
+        "itp_timing_error_ms": round(mp.timing_error_s * 1e3, 3),
+        "subsampling_errors": {k: round(v, 4) for k, v in mp.subsample.errors.summary().items()},
+        "indices": mp.indices.tolist(),
+        "durations_s": [round(float(d), 6) for d in mp.durations_s],
+        "T_EE_H": mp.T_EE_H.tolist(), "humerus_length_m": length,
+        "mapping": report and {"file": report.get("file"), "T_R_MC": report["placement"]["T_R_MC"]},
+        "settings": {k: getattr(settings, k) for k in settings.__dataclass_fields__},
+        "humrep_lab_version": __version__,
+    }
+    with atomic_write(out / f"{prog_name}.program.json") as f:
+        json.dump(summary, f, indent=2)
+    if not check.ok:
+        print(f"error: {prog_name} is not valid, nothing written for upload:", file=sys.stderr)
+        for p in check.errors:
+            print(f"  {p}", file=sys.stderr)
+        return 1
+    print(json.dumps({k: summary[k] for k in ("name", "files", "valid", "points_kept",
+                                              "programmed_duration_s", "segment_ms",
+                                              "subsampling_errors")}))
+    return 0
+
+
+def _check(path: Path) -> int:
+    from instruments.fanuc.ls import load_ls, validate
+
+    program = load_ls(path)
+    init_path = path.with_name(f"{path.stem}_INIT{path.suffix}")
+    init = load_ls(init_path) if init_path.exists() and not path.stem.endswith("_INIT") else None
+    report = validate(program, init=init)
+    print(json.dumps({"file": str(path), "valid": report.ok,
+                      "init": str(init_path) if init is not None else None,
+                      "errors": [str(p) for p in report.errors],
+                      "warnings": [str(p) for p in report.warnings]}))
+    return 0 if report.ok else 1
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from humrep_lab.geometry import log_so3
+    from humrep_lab.robot import fk, m20ia
+    from instruments.fanuc.controller_model import simulate
+    from instruments.fanuc.ls import load_ls
+
+    path = Path(args.program)
+    program = load_ls(path)
+    run = simulate(program)
+    frame = pd.DataFrame({"t": run.times, **{f"q{k + 1}": run.q[:, k] for k in range(6)},
+                          **{f"qd{k + 1}": run.qd[:, k] for k in range(6)}})
+    with atomic_path(args.out) as tmp:
+        frame.to_parquet(tmp, index=False)
+    peak = run.peak_velocity_utilisation()
+    summary = {"program": program.name, "out": str(args.out),
+               "programmed_duration_s": round(run.programmed_duration_s, 4),
+               "achieved_duration_s": round(run.achieved_duration_s, 4),
+               "slowdown": round(run.slowdown, 4),
+               "peak_vel_utilisation": round(float(np.max(peak)), 4),
+               "warnings": len(run.warnings)}
+    meta = path.with_name(f"{program.name}.program.json")
+    if meta.exists():
+        info = json.loads(meta.read_text())
+        src = Path(info["source"])
+        if src.is_dir():
+            src = next(src.glob("*.joints.parquet"), src)
+        if src.name.endswith(".joints.parquet") and src.exists():
+            mapped = pd.read_parquet(src)
+            t_m = mapped["t"].to_numpy(float)
+            q_m = mapped[[f"q{k}" for k in range(1, 7)]].to_numpy(float)
+            T_EE_H = np.array(info["T_EE_H"], dtype=float)
+            model = m20ia()
+            # the replay starts when the robot leaves P[1] (the first line only settles there)
+            t0 = float(run.segment_start_times[1]) if len(run.segment_start_times) > 1 else 0.0
+            t_rel = run.times - t0
+            span = t_m[-1] - t_m[0]
+            replay = run.achieved_duration_s - t0
+            # on the recorded clock, and with the achieved clock stretched back onto it (which
+            # separates the path error from falling behind)
+            for key, scale in (("tracking_vs_mapped", 1.0),
+                               ("tracking_vs_mapped_time_scaled",
+                                span / replay if replay > 0 else 1.0)):
+                t_d = t_rel * scale
+                keep = (t_d >= 0) & (t_d <= span)
+                q_d = np.stack([np.interp(t_d[keep] + t_m[0], t_m, q_m[:, k])
+                                for k in range(6)], axis=1)
+                T_a = fk(model, run.q[keep], T_EE_H)
+                T_d = fk(model, q_d, T_EE_H)
+                pos = np.linalg.norm(T_a[:, :3, 3] - T_d[:, :3, 3], axis=1) * 1e3
+                rot = np.degrees(np.linalg.norm(
+                    log_so3(np.swapaxes(T_d[:, :3, :3], 1, 2) @ T_a[:, :3, :3]), axis=1))
+                summary[key] = {
+                    "max_pos_err_mm": round(float(pos.max()), 3),
+                    "rms_pos_err_mm": round(float(np.sqrt(np.mean(pos ** 2))), 3),
+                    "max_rot_err_deg": round(float(rot.max()), 3),
+                    "rms_rot_err_deg": round(float(np.sqrt(np.mean(rot ** 2))), 3)}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{program.name}: programmed {summary['programmed_duration_s']} s, achieved "
+              f"{summary['achieved_duration_s']} s (x{summary['slowdown']}), peak joint speed "
+              f"{summary['peak_vel_utilisation']:.0%} of its limit; wrote {args.out}")
+        for w in run.warnings[:10]:
+            print(f"  {w}")
+        if "tracking_vs_mapped" in summary:
+            tr, ts = summary["tracking_vs_mapped"], summary["tracking_vs_mapped_time_scaled"]
+            print(f"  humerus vs mapped trajectory: max {tr['max_pos_err_mm']} mm, "
+                  f"{tr['max_rot_err_deg']} deg on the recorded clock; "
+                  f"{ts['max_pos_err_mm']} mm, {ts['max_rot_err_deg']} deg time-scaled")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``program`` and ``simulate`` to the top-level parser."""
+    p = sub.add_parser("program", help="write FANUC .LS programs from a mapping "
+                                       "(or: program check FILE.LS)")
+    p.add_argument("items", nargs="+", metavar="MAPPING_DIR_OR_JOINTS",
+                   help="a mapping folder or joints file; or `check FILE.LS`")
+    p.add_argument("--out", default=".", metavar="DIR")
+    p.add_argument("--keep", type=float, default=0.2, help="fraction of frames kept")
+    p.add_argument("--uniform", action="store_true", help="uniform instead of non-uniform")
+    p.add_argument("--cnt", type=int, default=100)
+    p.add_argument("--timing", choices=("sec", "speed"), default="sec")
+    p.add_argument("--move", choices=("J", "L"), default="J")
+    p.add_argument("--multiplier", type=float, default=1.0,
+                   help="speed multiplier for --timing speed (the reference's)")
+    p.add_argument("--utool", type=int, default=1)
+    p.add_argument("--uframe", type=int, default=0)
+    p.add_argument("--name", default=None, help="program name (default: from the trial)")
+    p.add_argument("--no-itp", action="store_true",
+                   help="keep the recorded segment times instead of whole 8 ms ticks")
+    p.add_argument("--rate", type=float, default=200.0, help="Hz, for a bare .joints.txt")
+    p.add_argument("--toolframe", default=None, help="TF.csv, for a bare joints file")
+    p.add_argument("--humerus-length", type=float, default=0.30, help="m, if not recorded")
+    p.set_defaults(func=_program)
+
+    s = sub.add_parser("simulate", help="predict the execution of a .LS program")
+    s.add_argument("program", metavar="FILE.LS")
+    s.add_argument("--out", required=True, metavar="ACHIEVED.parquet")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=_simulate)
