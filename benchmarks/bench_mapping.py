@@ -3,7 +3,8 @@
 Run: ``.venv/bin/python benchmarks/bench_mapping.py`` (single thread except the library case).
 Trials (``../shared/realdata``), right humerus resampled to 200 Hz (the study's rate):
 CMU 14_14 jumping jacks 0-3 s, CMU 09_06 run (1.2 s), HDM05 jog from the C3D markers (1.7 s),
-pyomeca box lift 0-3 s. Cases per trial, one JSON line each:
+pyomeca box lift 0-3 s; the two overground runs seen from a frame moving with the body's mean
+horizontal velocity (accelerations unchanged). Cases per trial, one JSON line each:
 
 - ``ours_36_toolframes``: the paper's 36 virtual tool frames (default fixture), total seconds.
 - ``ours_single`` and ``reference_df``: the same single tool frame (humerus on the flange axis,
@@ -35,20 +36,24 @@ from humrep_lab.mapping.sweep import map_toolframes
 from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
 from humrep_lab.motion.io import read_trajectory, write_trajectory
 from humrep_lab.motion.kinematics import resample
+from humrep_lab.motion.progression import remove_progression
 
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
-TRIALS = {
-    "cmu_14_14_jumpingjacks": (REALDATA / "cmu-jumpingjacks" / "14_14.amc", 3.0),
-    "cmu_09_06_run": (REALDATA / "cmu-run" / "09_06-run.amc", None),
-    "hdm05_jog_c3d": (REALDATA / "hdm05-jog-c3d" / "HDM_dg_06-03_03_120.c3d", None),
-    "pyomeca_boxlift": (REALDATA / "pyomeca-boxlift" / "markers_analogs.c3d", 3.0),
+TRIALS = {   # file, seconds kept, overground (forward progression removed)
+    "cmu_14_14_jumpingjacks": (REALDATA / "cmu-jumpingjacks" / "14_14.amc", 3.0, False),
+    "cmu_09_06_run": (REALDATA / "cmu-run" / "09_06-run.amc", None, True),
+    "hdm05_jog_c3d": (REALDATA / "hdm05-jog-c3d" / "HDM_dg_06-03_03_120.c3d", None, True),
+    "pyomeca_boxlift": (REALDATA / "pyomeca-boxlift" / "markers_analogs.c3d", 3.0, False),
 }
 T_EE_SINGLE = make_pose(np.eye(3), [0.0, 0.0, 0.25])
 BOX = WorkspaceBox(lower=(0.5, -0.8, -0.4), upper=(1.6, 0.8, 1.0))
 
 
-def load(path: Path, seconds: float | None):
-    traj = resample(read_trajectory(path, side="right"), 200.0)
+def load(path: Path, seconds: float | None, overground: bool):
+    traj = read_trajectory(path, side="right")
+    if overground:
+        traj, _ = remove_progression(traj)
+    traj = resample(traj, 200.0)
     if seconds is not None:
         keep = traj.times - traj.times[0] <= seconds + 1e-9
         traj = traj.replace(times=traj.times[keep], T_lab_humerus=traj.T_lab_humerus[keep],
@@ -58,7 +63,7 @@ def load(path: Path, seconds: float | None):
 
 
 def main() -> None:
-    trials = {name: load(p, s) for name, (p, s) in TRIALS.items()}
+    trials = {name: load(*spec) for name, spec in TRIALS.items()}
     for name, traj in trials.items():
         n = len(traj)
         vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length or 0.30))

@@ -329,7 +329,11 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
     reasons = []
     n_unreach = int(ev.unreachable_frames[0, 0])
     if n_unreach:
-        reasons.append(f"{n_unreach} frame(s) out of reach")
+        span = float(np.ptp(motion.T_c_EE[:, :2, 3], axis=0).max())
+        hint = (f"; the motion spans {span:.1f} m horizontally: for overground running remove "
+                "the forward progression (humrep motion convert --remove-progression)"
+                if span > 1.5 else "")
+        reasons.append(f"{n_unreach} frame(s) out of reach{hint}")
     peak = ev.peak[0, 0]
     u = ev.utilisation[0, :, 0, :]
     for j in range(6):

@@ -33,6 +33,7 @@ from humrep_lab.motion.activities import (
     window,
     window_frames,
 )
+from humrep_lab.motion.progression import remove_progression
 from humrep_lab.motion.trajectory import Trajectory
 
 AUTO = -1   # ``--augment`` without a value: the activity's default ramp length
@@ -42,7 +43,8 @@ PROVENANCE_KEY = "humrep_provenance"   # Parquet schema-metadata key / CSV comme
 # -- the conversion pipeline (pure; also used by the benchmark) ---------------------------------
 @dataclass(frozen=True)
 class ConvertSettings:
-    """What ``humrep motion convert`` does, in order: window → resample → smooth → augment.
+    """What ``humrep motion convert`` does, in order: window → remove progression → resample →
+    smooth → augment.
 
     ``start_s``/``end_s`` (s, trajectory clock) override the activity's event window;
     ``activity`` overrides the one in the trajectory's metadata; ``rate_hz`` resamples
@@ -55,6 +57,7 @@ class ConvertSettings:
     rate_hz: float | None = None
     smooth: bool = False
     augment: int = 0
+    remove_progression: bool = False
 
 
 def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, dict[str, Any]]:
@@ -81,6 +84,11 @@ def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, di
             traj = window_frames(traj, start, end)
             ops.append({"op": "activity_window", "activity": act.value,
                         "margin_frames": act_settings.margin_frames, "frames": len(traj)})
+
+    if settings.remove_progression:
+        traj, v = remove_progression(traj)
+        ops.append({"op": "remove_progression", "velocity_m_s": [round(float(c), 6) for c in v],
+                    "note": "constant horizontal velocity removed: accelerations unchanged"})
 
     if settings.rate_hz is not None:
         rate = settings.rate_hz
@@ -233,7 +241,8 @@ def _convert(args: argparse.Namespace) -> int:
                                expected="a .smoothFrames.txt, .csv or .parquet file name")
     settings = ConvertSettings(start_s=args.start, end_s=args.end, activity=args.activity,
                                rate_hz=args.rate, smooth=args.smooth,
-                               augment=0 if args.augment is None else args.augment)
+                               augment=0 if args.augment is None else args.augment,
+                               remove_progression=args.remove_progression)
     traj = _read(args.file, args.side)
     provenance: dict[str, Any]
     traj, provenance = prepare(traj, settings)
@@ -319,6 +328,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="activity (JJ, JL, JO, IR, GENERIC or a name like JO_free)")
     c.add_argument("--rate", type=_positive, metavar="HZ", help="resample to HZ")
     c.add_argument("--smooth", action="store_true", help="Gaussian smoothing (15/10/7)")
+    c.add_argument("--remove-progression", action="store_true",
+                   help="subtract the body's mean horizontal velocity (overground running: "
+                        "keeps accelerations and loads, keeps the motion in place)")
     c.add_argument("--augment", type=_frames, nargs="?", const=AUTO, metavar="N",
                    help="ramp-up/slow-down of N frames per side (alone: activity default)")
     c.set_defaults(func=_convert)
