@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from humrep_lab.cliargs import number
 from humrep_lab.errors import HumrepError, InputFormatError
 
 
@@ -23,14 +24,7 @@ def _check_trial(traj, path: Path) -> None:
                                path=path, expected="finite poses: fill or window out gaps first")
 
 
-def _tolerance(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (np.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a tolerance >= 0")
-    return value
+_tolerance = number(float, minimum=0, what="a tolerance >= 0")
 
 
 def _toolframes(args: argparse.Namespace, humerus_length: float | None

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from humrep_lab import __version__
+from humrep_lab.cliargs import number
 from humrep_lab.errors import InputFormatError
 from humrep_lab.motion.activities import (
     activity_of,
@@ -264,34 +265,9 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 # argparse turns ArgumentTypeError into a one-line UsageError (exit 2)
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a finite time in s")
-    return value
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a rate > 0 Hz")
-    return value
-
-
-def _frames(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of frames >= 0")
-    return value
+_seconds = number(float, what="a finite time in s")
+_positive = number(float, minimum=0, inclusive=False, what="a rate > 0 Hz")
+_frames = number(int, minimum=0, what="a number of frames >= 0")
 
 
 def _activity_arg(text: str) -> str:

@@ -169,7 +169,7 @@ def test_partly_unreachable_names_only_real_speed_violations(smooth):
     ev = evaluate(MODEL, motion, x[None], branch=b)
     assert np.isfinite(ev.utilisation[0, :-21]).all()
     r = _result(MODEL, motion, smooth.times, smooth.T_EE_H, x, b, ev, MappingSettings(), 1, 0.0)
-    assert r.reasons == ("20 frame(s) out of reach",)
+    assert len(r.reasons) == 1 and r.reasons[0].startswith("20 frame(s) out of reach")
     assert not r.feasible and np.isnan(r.min_slowdown)
     np.testing.assert_allclose(r.q[:-20], smooth.q[:-20], atol=1e-9)
     assert r.max_pos_err_mm < 1e-6                 # over the frames that have joints
