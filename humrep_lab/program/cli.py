@@ -76,7 +76,8 @@ def _program(args: argparse.Namespace) -> int:
     settings = ProgramSettings(keep=args.keep, uniform=args.uniform, cnt=args.cnt,
                                timing=args.timing, move=args.move,
                                speed_multiplier=args.multiplier, utool=args.utool,
-                               uframe=args.uframe, itp_quantize=not args.no_itp)
+                               uframe=args.uframe, itp_quantize=not args.no_itp,
+                               min_segment_s=args.min_segment_ms / 1000.0)
     prog_name = args.name or program_name(name)
     mp = build_program(times, q, T_EE_H, length, prog_name, settings)
     main, init = to_tp(mp)
@@ -221,6 +222,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--utool", type=int, default=1)
     p.add_argument("--uframe", type=int, default=0)
     p.add_argument("--name", default=None, help="program name (default: from the trial)")
+    p.add_argument("--min-segment-ms", type=float, default=0.0, metavar="MS",
+                   help="drop waypoints closer than MS to the previous one (e.g. 24: the "
+                        "controller's line processing time); 0 keeps the subsampling's choice")
     p.add_argument("--no-itp", action="store_true",
                    help="keep the recorded segment times instead of whole 8 ms ticks")
     p.add_argument("--rate", type=float, default=200.0, help="Hz, for a bare .joints.txt")

@@ -19,6 +19,7 @@ Timing modes:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -27,7 +28,14 @@ from numpy.typing import NDArray
 
 from humrep_lab.errors import HumrepError
 from humrep_lab.geometry import log_so3
-from humrep_lab.program.subsample import SubsampleResult, quantize_durations, subsample
+from humrep_lab.program.subsample import (
+    SubsampleErrors,
+    SubsampleResult,
+    path_errors,
+    quantize_durations,
+    shape_errors,
+    subsample,
+)
 from humrep_lab.robot.conventions import urdf_to_fanuc
 from humrep_lab.robot.kinematics import fk
 from humrep_lab.robot.limits import velocity_utilisation
@@ -54,6 +62,7 @@ class ProgramSettings:
     itp_quantize: bool = True          # segment durations in whole ITP periods
     itp_s: float = 0.008
     init_speed_percent: int = 10       # joint speed of the INIT move to the start pose
+    min_segment_s: float = 0.0         # drop waypoints closer than this to the previous one
 
     def __post_init__(self) -> None:
         if not 0.0 < self.keep <= 1.0:
@@ -66,6 +75,8 @@ class ProgramSettings:
             raise HumrepError(f"move: expected 'J' or 'L', got {self.move!r}")
         if not self.speed_multiplier > 0:
             raise HumrepError(f"speed_multiplier: expected > 0, got {self.speed_multiplier}")
+        if not 0.0 <= self.min_segment_s < 1.0:
+            raise HumrepError(f"min_segment_s: expected 0 <= s < 1, got {self.min_segment_s}")
         if not 1 <= self.init_speed_percent <= 100:
             raise HumrepError("init_speed_percent: expected 1..100")
         for name in ("utool", "uframe"):
@@ -114,6 +125,8 @@ def build_program(times: Array, q: Array, T_EE_H: Array, humerus_length: float, 
     sub = subsample(times, T_R_H, humerus_length, keep=s.keep,
                     method="uniform" if s.uniform else "nonuniform")
     idx = sub.indices
+    if s.min_segment_s > 0:
+        idx = spaced(times, idx, s.min_segment_s)
     requested = np.diff(times[idx])
     # time each segment needs at the joint speed limits (controller convention, J3 rule)
     needed = np.max(velocity_utilisation(np.diff(q[idx], axis=0), model.limits), axis=1)
@@ -128,11 +141,31 @@ def build_program(times: Array, q: Array, T_EE_H: Array, humerus_length: float, 
         dangle = np.degrees(np.linalg.norm(
             log_so3(R[1:] @ np.swapaxes(R[:-1], 1, 2)), axis=1))
         speeds = np.maximum(np.round(s.speed_multiplier * dangle / requested), 1.0)
+    if s.min_segment_s > 0:                 # errors of the waypoints actually programmed
+        sub = dataclasses.replace(sub, indices=idx, keep_fraction=len(idx) / len(times),
+                                  errors=SubsampleErrors(
+                                      shape=shape_errors(T_R_H, humerus_length, idx),
+                                      path=path_errors(times, T_R_H, humerus_length, idx),
+                                      indices=idx))
     return MotionProgram(name=name, times=times[idx], q=q[idx], indices=idx,
                          durations_s=durations, speeds_deg_s=speeds,
                          timing_error_s=float(timing_error), subsample=sub,
                          T_EE_H=np.asarray(T_EE_H, dtype=float),
                          humerus_length=float(humerus_length), settings=s)
+
+
+def spaced(times: Array, indices: NDArray[np.int_], min_segment_s: float) -> NDArray[np.int_]:
+    """Kept indices without the waypoints that follow their predecessor by less than
+    ``min_segment_s`` (the controller needs time to process each motion line, so shorter
+    segments are stretched anyway); the first and last waypoints always stay."""
+    keep = [int(indices[0])]
+    last = int(indices[-1])
+    for i in indices[1:-1]:
+        if times[i] - times[keep[-1]] >= min_segment_s - 1e-12 and \
+                times[last] - times[i] >= min_segment_s - 1e-12:
+            keep.append(int(i))
+    keep.append(last)
+    return np.asarray(keep, dtype=np.intp)
 
 
 def init_name(name: str) -> str:

@@ -175,3 +175,20 @@ def test_bad_input_is_one_line_and_exit_2(capsys, tmp_path, argv):
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("error:")
 
+
+
+def test_min_segment_drops_close_waypoints_and_keeps_the_ends():
+    from humrep_lab.program.motion_program import spaced
+
+    times = np.arange(20) * 0.005
+    idx = np.array([0, 1, 2, 6, 7, 12, 13, 19])
+    out = spaced(times, idx, 0.024)
+    assert out[0] == 0 and out[-1] == 19
+    assert np.all(np.diff(times[out]) >= 0.024 - 1e-12)
+    assert set(out) <= set(idx)
+    t, q = mapped()
+    mp = build_program(t, q, T_EE_H, 0.3, "SPACED", ProgramSettings(min_segment_s=0.024))
+    assert np.diff(mp.times).min() >= 0.024 - 1e-12
+    np.testing.assert_array_equal(mp.subsample.indices, mp.indices)   # errors of what is kept
+    with pytest.raises(HumrepError, match="min_segment_s"):
+        ProgramSettings(min_segment_s=-0.01)
