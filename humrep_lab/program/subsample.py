@@ -76,7 +76,7 @@ ITP_S = 0.008
 _ERROR_NAMES = ("proximal", "distal", "orientation")
 _LEVEL_FACTOR = 4  # H = 4 * winning score + 64
 _REBUILD_AT = 0.5
-_BLOCK = 256  # sorted-list block length: insert/delete cost ~ O(block + log N)
+_BLOCK = 1024  # sorted-list block length: insert/delete cost ~ O(block + log N)
 
 
 # --------------------------------------------------------------------------------------------
@@ -191,61 +191,63 @@ def _chord_max(S: Array, starts: Indices, ends: Indices, zero_chord: ZeroChord) 
 
 def _chord_max_py(rows: list[list[float]], s: int, e: int,
                   ref: bool) -> tuple[float, float, float]:
-    """Scalar twin of :func:`_chord_max` for one segment (same operations in the same order)."""
+    """Scalar twin of :func:`_chord_max` for one segment (same operations in the same order).
+
+    One pass over the inner frames ``rows[s + 1:e]`` (rows of :func:`_signal_table`) for the
+    three metrics.
+    """
     sqrt = math.sqrt
-    A, B = rows[s], rows[e]
-    us = []
-    for c in (0, 3):
-        dx, dy, dz = B[c] - A[c], B[c + 1] - A[c + 1], B[c + 2] - A[c + 2]
-        n2 = dx * dx + dy * dy + dz * dz
-        if n2 == 0.0:
-            us.append(None if ref else (0.0, 0.0, 0.0))
-        else:
-            n = sqrt(n2)
-            us.append((dx / n, dy / n, dz / n))
-    ws, xs, ys, zs = A[6], A[7], A[8], A[9]
+    pxs, pys, pzs, dxs, dys, dzs, ws, xs, ys, zs = rows[s]
+    B = rows[e]
+    ax, ay, az = B[0] - pxs, B[1] - pys, B[2] - pzs
+    n2 = ax * ax + ay * ay + az * az
+    p_nan = ref and n2 == 0.0
+    if n2 == 0.0:
+        pux = puy = puz = 0.0
+    else:
+        n = sqrt(n2)
+        pux, puy, puz = ax / n, ay / n, az / n
+    ax, ay, az = B[3] - dxs, B[4] - dys, B[5] - dzs
+    n2 = ax * ax + ay * ay + az * az
+    d_nan = ref and n2 == 0.0
+    if n2 == 0.0:
+        dux = duy = duz = 0.0
+    else:
+        n = sqrt(n2)
+        dux, duy, duz = ax / n, ay / n, az / n
     we, xe, ye, ze = B[6], B[7], B[8], B[9]
     ax = ws * xe - we * xs - (ye * zs - ze * ys)
     ay = ws * ye - we * ys - (ze * xs - xe * zs)
     az = ws * ze - we * zs - (xe * ys - ye * xs)
     n2 = ax * ax + ay * ay + az * az
     if n2 == 0.0:
-        rx_, ry_, rz_ = (0.0, 0.0, 1.0) if ref else (0.0, 0.0, 0.0)
+        rux, ruy, ruz = (0.0, 0.0, 1.0) if ref else (0.0, 0.0, 0.0)
     else:
         n = sqrt(n2)
-        rx_, ry_, rz_ = ax / n, ay / n, az / n
-    out = [0.0, 0.0, 0.0]
-    for m, c in enumerate((0, 3)):
-        u = us[m]
-        if u is None:
-            out[m] = math.nan
-            continue
-        ux, uy, uz = u
-        sx, sy, sz = A[c], A[c + 1], A[c + 2]
-        best = 0.0
-        for k in range(s + 1, e):
-            K = rows[k]
-            vx, vy, vz = K[c] - sx, K[c + 1] - sy, K[c + 2] - sz
-            t = vx * ux + vy * uy + vz * uz
-            ex, ey, ez = vx - t * ux, vy - t * uy, vz - t * uz
-            d2 = ex * ex + ey * ey + ez * ez
-            if d2 > best:
-                best = d2
-        out[m] = sqrt(best)
-    best = 0.0
-    for k in range(s + 1, e):
-        K = rows[k]
-        wk, xk, yk, zk = K[6], K[7], K[8], K[9]
+        rux, ruy, ruz = ax / n, ay / n, az / n
+    bp = bd = br = 0.0
+    for px, py, pz, dx, dy, dz, wk, xk, yk, zk in rows[s + 1:e]:
+        vx, vy, vz = px - pxs, py - pys, pz - pzs
+        t = vx * pux + vy * puy + vz * puz
+        ex, ey, ez = vx - t * pux, vy - t * puy, vz - t * puz
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 > bp:
+            bp = d2
+        vx, vy, vz = dx - dxs, dy - dys, dz - dzs
+        t = vx * dux + vy * duy + vz * duz
+        ex, ey, ez = vx - t * dux, vy - t * duy, vz - t * duz
+        d2 = ex * ex + ey * ey + ez * ez
+        if d2 > bd:
+            bd = d2
         vx = ws * xk - wk * xs - (yk * zs - zk * ys)
         vy = ws * yk - wk * ys - (zk * xs - xk * zs)
         vz = ws * zk - wk * zs - (xk * ys - yk * xs)
-        t = vx * rx_ + vy * ry_ + vz * rz_
-        ex, ey, ez = vx - t * rx_, vy - t * ry_, vz - t * rz_
+        t = vx * rux + vy * ruy + vz * ruz
+        ex, ey, ez = vx - t * rux, vy - t * ruy, vz - t * ruz
         d2 = ex * ex + ey * ey + ez * ez
-        if d2 > best:
-            best = d2
-    out[2] = best
-    return out[0], out[1], out[2]
+        if d2 > br:
+            br = d2
+    return (math.nan if p_nan else sqrt(bp)), (math.nan if d_nan else sqrt(bd)), br
 
 
 # --------------------------------------------------------------------------------------------
@@ -280,14 +282,24 @@ class _RankedValues:
         self._total = len(values)
 
     def twice_rank(self, v: float) -> int:
-        maxes, blocks = self._maxes, self._blocks
+        maxes = self._maxes
         j = bisect_left(maxes, v)
         if j == len(maxes):
             return 2 * self._total + 1
+        blocks = self._blocks
+        blk = blocks[j]
+        p = bisect_left(blk, v)
         offsets = self._offsets
         if offsets is None:
             offsets = self._offsets = list(accumulate(map(len, blocks), initial=0))
-        lt = offsets[j] + bisect_left(blocks[j], v)
+        lt = offsets[j] + p
+        if blk[p] == v:                       # v present and (the usual case) not tied
+            q = p + 1
+            if q < len(blk):
+                if blk[q] != v:
+                    return 2 * lt + 2
+            elif j + 1 == len(maxes) or blocks[j + 1][0] != v:
+                return 2 * lt + 2
         j = bisect_right(maxes, v, j)
         le = self._total if j == len(maxes) else offsets[j] + bisect_right(blocks[j], v)
         return lt + le + 1
@@ -330,30 +342,31 @@ class _RankedValues:
         self._offsets = None
 
 
-def _initial_scores(err: list[list[float]], live: list[int]) -> list[int]:
-    """Exact scores ``2 * max tied rank`` of the candidates ``live`` (vectorized)."""
-    score = np.zeros(len(live), dtype=np.int64)
-    for col in err:
+def _initial_ranks(err: list[list[float]], live: list[int]) -> NDArray[np.int64]:
+    """Exact doubled tied ranks (3, M) of the candidates ``live`` per metric, 0 for NaN."""
+    out = np.zeros((3, len(live)), dtype=np.int64)
+    for m, col in enumerate(err):
         v = np.asarray(col)[live]
         nan = np.isnan(v)
         sv = np.sort(v[~nan])
         r2 = np.searchsorted(sv, v, "left") + np.searchsorted(sv, v, "right") + 1
-        score = np.maximum(score, np.where(nan, 0, r2))
-    return score.tolist()
+        out[m] = np.where(nan, 0, r2)
+    return out
 
 
 def _greedy(S: Array, n_remove: int, zero_chord: ZeroChord) -> Indices:
     """Kept indices after ``n_remove`` greedy removals (requires n_remove <= N - 2).
 
-    Scores are ``2 * max tied rank`` (integers), exactly the reference's order. Exactness of the
-    lazy heap: a removal deletes at most three keys per metric (the winner's, the two neighbours'
-    old errors) and inserts two. Deleting a key at doubled rank rho lowers another candidate's
-    doubled rank by at most 2, and only if that rank is at least rho (so never below rho - 2);
-    an insertion never lowers it. With D the running sum of ``2 * max_m (#deletions in metric
-    m at doubled rank < H)``, a candidate last evaluated at score s when D was D0 now has a score
-    of at least ``min(H - 2, s + D0 - D)``. The heap is ordered by ``s + D0``; popping while that
-    lower bound can still beat the best exact score found gives the exact argmin (smallest
-    score, then smallest index). H is kept well above the winning scores (rebuilt if needed).
+    Scores are ``2 * max tied rank`` (integers), exactly the reference's order. Branch and
+    bound over three heaps, one per metric, keyed by the candidates' **errors** (which do not
+    change until a neighbour is removed) rather than their ranks (which drift with every
+    removal): each candidate waits in the heap of the metric that gave its largest rank when it
+    was last ranked. A doubled rank is increasing in the error, so a heap's top has the
+    smallest current rank of its metric, a lower bound of the scores of everything in that
+    heap (a rank is at most the max). Popping the smallest (bound, index) over the three tops
+    while it can still beat the best exact score found gives the exact argmin (smallest score,
+    then smallest index); a popped candidate is ranked in its other metrics only while it can
+    win, and goes back to the heap of its largest rank.
     """
     n = len(S)
     if n_remove == 0:
@@ -361,118 +374,89 @@ def _greedy(S: Array, n_remove: int, zero_chord: ZeroChord) -> Indices:
     ref = zero_chord == "reference"
     inner = np.arange(1, n - 1)
     E = _chord_max(S, inner - 1, inner + 1, zero_chord)
-    err: list[list[float]] = [[math.nan] * n for _ in range(3)]
+    # candidate errors per metric; entries n, n + 1, n + 2: +inf sentinels of the three heaps
+    err: list[list[float]] = [[math.nan] * n + [math.inf] * 3 for _ in range(3)]
     for m in range(3):
         err[m][1:n - 1] = E[:, m].tolist()
     sets = [_RankedValues([v for v in col[1:n - 1] if v == v]) for col in err]
     ranks = [st.twice_rank for st in sets]
-    hot = [2] * n                # metric that gave a candidate's score last time (checked first)
-
-    def exact(i: int) -> int:
-        score = 0
-        for m in (0, 1, 2):
-            x = err[m][i]
-            if x == x:
-                r = ranks[m](x)
-                if r > score:
-                    score, hot[i] = r, m
-        return score
-
-    M = n + 1                    # heap entries are ints ``key * M + index``: (key, index) order
-    live = [-1] * n              # the live entry of each candidate (others are stale)
+    M = n + 3
+    where = [-1] * n + [0, 1, 2]      # the heap holding each candidate (-1: popped or removed)
+    ids = list(range(1, n - 1))
+    heaps: list[list[tuple[float, int]]] = [[(math.inf, n + m)] for m in range(3)]
+    for i, g in zip(ids, _initial_ranks(err, ids).argmax(axis=0).tolist(), strict=True):
+        where[i] = g
+        heaps[g].append((err[g][i], i))
+    for h in heaps:
+        heapq.heapify(h)
     prev = list(range(-1, n - 1))
     nxt = list(range(1, n + 1))
     last = n - 1
-
-    def rebuild(best_score: int) -> tuple[list[int], int]:
-        """Exact scores of all candidates; a new level H well above the winning score."""
-        ids, i = [], nxt[0]
-        while i != last:
-            ids.append(i)
-            i = nxt[i]
-        scores = _initial_scores(err, ids)
-        level = _LEVEL_FACTOR * max(best_score, min(scores)) + 64
-        h = [min(sc, level - 2) * M + i for sc, i in zip(scores, ids, strict=True)]
-        for entry, i in zip(h, ids, strict=True):
-            live[i] = entry
-        heapq.heapify(h)
-        return h, level
-
-    heap, level = rebuild(0)
-    drift = 0
     rows = S.tolist()
     pop, push = heapq.heappop, heapq.heappush
+    never = (1 << 62) * M
+
+    def top(m: int) -> int:
+        """``bound * M + index`` of heap m's top, stale entries dropped."""
+        h, e = heaps[m], err[m]
+        while True:
+            v, i = h[0]
+            if where[i] == m and e[i] == v:
+                return ranks[m](v) * M + i
+            pop(h)
+
     for _ in range(n_remove):
-        best_score, best = 1 << 62, n
-        cap = level - 2
-        seen: list[int] = []             # (lower bound of) score * M + index, to push back
-        while heap:
-            entry = heap[0]
-            key, i = divmod(entry, M)
-            lb = key - drift
-            if lb > best_score or (lb == best_score and i > best):
+        bk, best = never, n                # best score * M + best index
+        seen: list[tuple[int, int]] = []   # popped candidates and the heap to put them back in
+        tops = [top(0), top(1), top(2)]
+        while True:
+            c = min(tops)
+            if c > bk:
                 break
-            pop(heap)
-            if entry != live[i]:
-                continue                      # stale: removed or re-keyed since
-            m = hot[i]
-            sc = ranks[m](err[m][i])
-            if sc < best_score or (sc == best_score and i < best):
-                for m2 in (0, 1, 2):          # the other two metrics
-                    if m2 != m:
-                        x = err[m2][i]
-                        if x == x:
-                            r = ranks[m2](x)
-                            if r > sc:
-                                sc, hot[i] = r, m2
-                if sc < best_score or (sc == best_score and i < best):
-                    best_score, best = sc, i
-            seen.append(min(sc, cap) * M + i)  # sc: exact, or a lower bound that cannot win
-        for entry in seen:
-            i = entry % M
+            g = tops.index(c)
+            _, i = pop(heaps[g])
+            where[i] = -1
+            sc, arg = c // M, g
+            for m in (0, 1, 2):
+                if m != g:
+                    x = err[m][i]
+                    if x == x:
+                        r = ranks[m](x)
+                        if r > sc:
+                            sc, arg = r, m
+                            if sc * M + i > bk:
+                                break
+            if sc * M + i < bk:
+                bk, best = sc * M + i, i
+            seen.append((i, arg))
+            tops[g] = top(g)
+        for i, m in seen:
             if i != best:
-                entry += drift * M
-                live[i] = entry
-                push(heap, entry)
+                where[i] = m
+                push(heaps[m], (err[m][i], i))
         w = best
-        live[w] = -1
         a, b = prev[w], nxt[w]
         nxt[a], prev[b] = b, a
-        # a key above tau_m has a doubled rank >= H throughout this removal's updates (at most
-        # two deletions below it happen first: its count of smaller keys stays >= H/2 + 1 - 2)
-        tau = [st.value_at(level // 2 + 2) for st in sets]
-        low = [0, 0, 0]
         for m, st in enumerate(sets):
             x = err[m][w]
             if x == x:
                 st.remove(x)
-                low[m] += 1                   # the winner's ranks are <= its score < H
-        changed = []
         for c, s, e in ((a, prev[a], b), (b, a, nxt[b])):
             if c == 0 or c == last:
                 continue
             new = _chord_max_py(rows, s, e, ref)
             for m, st in enumerate(sets):
                 old, x = err[m][c], new[m]
-                # replacing old by x lowers others' doubled ranks only if x > old, by at most 2
-                # and only for ranks >= old's (which stay >= H - 2 if old's rank is >= H)
                 if old == old:
-                    if not (x <= old) and old <= tau[m]:
-                        low[m] += 1
                     st.remove(old)
                 err[m][c] = x
                 if x == x:
                     st.add(x)
-            changed.append(c)
-        drift += 2 * max(low)
-        for c in changed:                  # a lower bound: the rank in its usual max metric
-            m = hot[c]
-            x = err[m][c]
-            entry = (min(ranks[m](x) if x == x else 0, level - 2) + drift) * M + c
-            live[c] = entry
-            push(heap, entry)
-        if best_score >= _REBUILD_AT * level:    # keep H well above the winning scores
-            (heap, level), drift = rebuild(best_score), 0
+            g = where[c]
+            if new[g] != new[g]:
+                g = 2                      # never NaN (orientation)
+            where[c] = g
+            push(heaps[g], (new[g], c))
     kept = [0]
     while kept[-1] != last:
         kept.append(nxt[kept[-1]])
