@@ -1,0 +1,171 @@
+"""``humrep verify``: compare an achieved motion with the desired trial (nMAE, pass/fail).
+
+Exit codes (as the rest of ``humrep``): 0 when every variable meets its goal, 1 when the
+verification ran but at least one goal failed (the files are written either way), 2 for bad
+arguments or input (a :class:`~humrep_lab.errors.HumrepError`, one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from humrep_lab.cliargs import number
+from humrep_lab.errors import InputFormatError
+from humrep_lab.verify.metrics import GOAL_OF
+from humrep_lab.verify.signals import VARIABLES
+
+
+def _read_mapping(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(T_R_MC, T_EE_H) from a ``<name>.mapping.json``."""
+    try:
+        data = json.loads(path.read_text())
+        T_R_MC = np.array(data["placement"]["T_R_MC"], dtype=float)
+        T_EE_H = np.array(data["T_EE_H"], dtype=float)
+    except FileNotFoundError:
+        raise InputFormatError("no such file", path=path) from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputFormatError(f"not a mapping report ({exc.__class__.__name__}: {exc})",
+                               path=path, expected="a <name>.mapping.json with placement.T_R_MC "
+                               "and T_EE_H") from None
+    if T_R_MC.shape != (4, 4) or T_EE_H.shape != (4, 4):
+        raise InputFormatError("T_R_MC or T_EE_H is not 4x4", path=path)
+    return T_R_MC, T_EE_H
+
+
+def _joint_table(path: Path):
+    """(times, q) when ``path`` is a Parquet joint trajectory (``t, q1..q6``), else None."""
+    if path.suffix.lower() != ".parquet":
+        return None
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    try:
+        names = pq.read_schema(path).names
+    except (OSError, ValueError) as exc:
+        raise InputFormatError(f"cannot read Parquet ({exc})", path=path) from None
+    if not {"t", *(f"q{k}" for k in range(1, 7))} <= set(names):
+        return None
+    frame = pd.read_parquet(path, columns=["t", *(f"q{k}" for k in range(1, 7))])
+    return frame["t"].to_numpy(float), frame[[f"q{k}" for k in range(1, 7)]].to_numpy(float)
+
+
+def load_achieved(path: Path, mapping: Path | None, toolframe: Path | None):
+    """The achieved input of :func:`verify`: :class:`AchievedJoints` for a joint Parquet (needs
+    the mapping), else the trajectory ``read_trajectory`` reads (moved into the lab by
+    ``inv(T_R_MC)`` when a mapping is given, i.e. poses recorded in the robot base)."""
+    from humrep_lab.geometry import inv
+    from humrep_lab.motion.formats.seed import read_tool_frames
+    from humrep_lab.motion.io import read_trajectory
+    from humrep_lab.verify.verification import AchievedJoints
+
+    if not path.exists():
+        raise InputFormatError("no such file", path=path)
+    T_R_MC = T_EE_H = None
+    if mapping is not None:
+        T_R_MC, T_EE_H = _read_mapping(mapping)
+    if toolframe is not None:
+        T_EE_H = read_tool_frames(toolframe)[0]
+    joints = _joint_table(path)
+    if joints is not None:
+        if T_R_MC is None or T_EE_H is None:
+            raise InputFormatError("a joint trajectory needs the placement and tool frame",
+                                   path=path, field="--mapping",
+                                   expected="--mapping MAPPING.json (and optionally --toolframe)")
+        t, q = joints
+        return AchievedJoints(times=t, q=q, T_R_MC=T_R_MC, T_EE_H=T_EE_H, source=str(path))
+    traj = read_trajectory(path)
+    traj = traj.replace(source=str(path))
+    if T_R_MC is not None:
+        traj = traj.replace(T_lab_humerus=inv(T_R_MC) @ traj.T_lab_humerus, T_lab_thorax=None)
+    return traj
+
+
+def settings_from_args(args: argparse.Namespace):
+    """:class:`VerifySettings` from the command-line options."""
+    from humrep_lab.verify.verification import VerifySettings
+
+    return VerifySettings(
+        cutoff_hz=None if args.cutoff == 0 else args.cutoff, order=args.order,
+        estimate_rate=not args.fixed_rate, frame_fit=args.frame_fit,
+        activity=args.activity, trim_frames=tuple(args.trim) if args.trim else None,
+        pass_metric=args.pass_metric)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``humrep verify``; returns the exit code (0 all goals met, 1 a goal failed)."""
+    import dataclasses
+
+    from humrep_lab.motion.io import read_trajectory
+    from humrep_lab.verify.verification import verify, write_verification
+
+    settings = settings_from_args(args)
+    desired_path = Path(args.desired)
+    desired = read_trajectory(desired_path)
+    achieved_path = Path(args.achieved)
+    achieved = load_achieved(achieved_path, Path(args.mapping) if args.mapping else None,
+                             Path(args.toolframe) if args.toolframe else None)
+    result = verify(desired, achieved, settings=settings)
+    result = dataclasses.replace(result, desired=str(desired_path), achieved=str(achieved_path))
+    doc = write_verification(result, args.out)
+    ok = result.all_passed
+    if args.json:
+        print(json.dumps({"out": str(args.out), "frames": doc["frames"], "axes": doc["axes"],
+                          "alignment": doc["alignment"], "nmae_percent": doc["nmae_percent"],
+                          "goals_percent": doc["goals_percent"], "pass": doc["pass"],
+                          "all_pass": ok}, allow_nan=False))
+    else:
+        al = doc["alignment"]
+        print(f"{desired_path.name} vs {achieved_path.name}: {doc['frames']} frames "
+              f"{doc['window']['start_s']:.3f}..{doc['window']['end_s']:.3f} s, offset "
+              f"{al['offset_s'] * 1e3:.2f} ms, rate {al['rate']:.5f}, yaw "
+              f"{al['yaw_deg']:.3f} deg, correlation {al['correlation']:.5f}; axes {doc['axes']}")
+        print(f"  nMAE %{'':22s}" + "".join(f"{k:>8s}" for k in ("ML", "AP", "IS"))
+              + "   |d-a|  |d|-|a|  goal  pass")
+        for var in VARIABLES:
+            m = doc["nmae_percent"][var]
+            goal = doc["goals_percent"][GOAL_OF[var]]
+            vals = "".join(f"{m[k]:8.2f}" if m[k] is not None else "     n/a"
+                           for k in ("ML", "AP", "IS", "magnitude_of_difference",
+                                     "difference_of_magnitudes"))
+            print(f"  {var:28s}{vals}  {goal:4d}  {'yes' if doc['pass'][var] else 'NO'}")
+        for note in doc["notes"]:
+            print(f"  note: {note}")
+        print(f"  wrote {Path(args.out) / 'verification.json'}, "
+              f"{Path(args.out) / 'signals.parquet'}")
+    return 0 if ok else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``verify`` to the top-level parser."""
+    p = sub.add_parser("verify", help="achieved vs desired humerus kinematics: nMAE per thorax "
+                                      "axis and magnitude, pass/fail against the study's goals")
+    p.add_argument("--desired", required=True, metavar="TRIAL",
+                   help="the desired trial (any file humrep reads as a trajectory)")
+    p.add_argument("--achieved", required=True, metavar="ACHIEVED",
+                   help="a `humrep simulate` Parquet (t, q1..q6; needs --mapping) or measured "
+                        "humerus poses (any trajectory file)")
+    p.add_argument("--mapping", default=None, metavar="MAPPING.json",
+                   help="the mapping report (placement T_R_MC, tool frame T_EE_H)")
+    p.add_argument("--toolframe", default=None, metavar="TF.csv",
+                   help="tool frame overriding the mapping's T_EE_H (first row)")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON line")
+    p.add_argument("--cutoff", type=number(float, minimum=0, what="a cut-off >= 0 Hz"),
+                   default=8.0, help="Butterworth cut-off of the achieved, Hz (0: no filter)")
+    p.add_argument("--order", type=number(int, minimum=1, what="an order >= 1"), default=4)
+    p.add_argument("--fixed-rate", action="store_true",
+                   help="align the offset only (rate 1, as the reference)")
+    p.add_argument("--frame-fit", choices=("yaw", "none"), default="yaw",
+                   help="for measured poses: fit yaw + translation (default) or trust the frame")
+    p.add_argument("--activity", default=None, help="JJ, JL, JO, IR or GENERIC (default: the "
+                                                    "trial's)")
+    p.add_argument("--trim", type=number(int, minimum=0, what="a frame count >= 0"), nargs=2,
+                   default=None, metavar=("START", "END"),
+                   help="desired frames left out at each end (default: per activity)")
+    p.add_argument("--pass-metric", default="magnitude_of_difference",
+                   choices=("magnitude_of_difference", "difference_of_magnitudes", "all"))
+    p.set_defaults(func=run)

@@ -1,0 +1,473 @@
+"""Kinematic verification: how close did the robot come to the desired humerus motion?
+
+:func:`verify` takes the desired trial (humerus poses in the lab, optionally the thorax) and the
+achieved motion, either
+
+* :class:`AchievedJoints` -- a joint trajectory (``humrep simulate`` output or the controller
+  log) with the mapping's placement ``T_R_MC`` and tool frame ``T_EE_H``: the humerus in the lab
+  is ``inv(T_R_MC) fk(q) T_EE_H`` exactly, no spatial fit; or
+* a :class:`~humrep_lab.motion.trajectory.Trajectory` of measured humerus poses (tracker) in a
+  gravity-aligned (z-up) frame such as the robot base: it is brought into the lab by the
+  yaw-about-gravity + translation fit of :func:`humrep_lab.verify.align.fit_yaw_translation`
+  (``frame_fit="none"`` skips it when the poses are already in the lab).
+
+Steps: (1) the achieved poses are put on a uniform clock if needed and low-passed with the
+zero-phase Butterworth (default 8 Hz, 4th order, paper §2.7) relative to their first pose; the
+desired are not filtered (they were smoothed when prepared). (2) For a tracked trajectory a
+coarse time alignment on yaw- and translation-invariant signals (height and the vertical
+components of the humerus axes) gives correspondences for the frame fit, then fit and time
+alignment alternate twice. (3) The time alignment ``tau = offset + rate t`` maximises the
+normalised cross-correlation of positions and rotation vectors together
+(:func:`humrep_lab.verify.align.align_time`). (4) The statistics window is the desired frames
+whose aligned time lies inside the achieved record, minus the activity's trimmed end frames
+(:data:`TRIM_FRAMES`). (5) Positions and orientations are taken relative to the desired first
+waypoint (``origin="desired"``; ``"own"`` is the paper's Eq 11, each relative to its own first
+waypoint), velocities and accelerations are differentiated on each signal's own clock
+(physical seconds: a robot running slow shows as a velocity error; ``derivative_clock="desired"``
+rescales the achieved derivatives by rate^k instead), everything is expressed in the initial
+thorax axes (ML, AP, IS), and the nMAE of :mod:`humrep_lab.verify.metrics` is computed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pandas as pd
+from numpy.typing import ArrayLike, NDArray
+
+from humrep_lab import __version__
+from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.geometry import interpolate_poses
+from humrep_lab.motion.activities import Activity, activity_of, parse_activity
+from humrep_lab.motion.smoothing import smooth_butterworth
+from humrep_lab.motion.trajectory import Trajectory
+from humrep_lab.verify.align import TimeAlignment, align_time, fit_yaw_translation
+from humrep_lab.verify.metrics import (
+    GOALS_PERCENT,
+    MagnitudeSpan,
+    PassMetric,
+    passes,
+    variable_nmae,
+)
+from humrep_lab.verify.signals import (
+    AXES,
+    VARIABLES,
+    Axes,
+    Signals,
+    VerificationError,
+    achieved_from_joints,
+    check_finite_poses,
+    interp_rows,
+    kinematic_signals,
+    nearest_equivalent_rotvecs,
+    pose_signals,
+    relative_rotvecs,
+    thorax_axes,
+)
+
+Array = NDArray[np.float64]
+
+TRIM_FRAMES: dict[Activity, tuple[int, int]] = {
+    Activity.JJ: (10, 10), Activity.JL: (18, 18), Activity.JO: (30, 30),
+    Activity.IR: (10, 10), Activity.GENERIC: (10, 10)}
+"""Desired frames left out of the statistics at (start, end), per activity (seed_pipeline.md
+§11.5/§13: JJ 11..N-10, JL 19..N-18, JO 31..N-30, IR 11..N-10, 1-based inclusive): the smoothing
+pad plus half the Gaussian window, or the ramp-up/slow-down frames. GENERIC as JJ (it is
+smoothed like a jumping jack)."""
+
+_UNIFORM_RTOL = 1e-3
+
+
+@dataclass(frozen=True)
+class VerifySettings:
+    """Settings of :func:`verify` (every default stated here once).
+
+    ``cutoff_hz``/``order``: Butterworth low-pass of the achieved poses (None: no filter);
+    ``filter_desired``: filter the desired too; ``estimate_rate``/``max_rate_error``: search the
+    clock rate within ``1 +- max_rate_error`` (False: rate 1, the reference); ``min_overlap``:
+    fraction of the desired trial the achieved record must cover; ``frame_fit``: ``"yaw"`` fits
+    yaw + translation for a tracked Trajectory, ``"none"`` trusts its frame; ``origin``:
+    ``"desired"`` or ``"own"`` first waypoint; ``derivative_clock``: ``"achieved"`` (physical)
+    or ``"desired"``; ``activity``: overrides the trial's; ``trim_frames``: (start, end) frames
+    overriding :data:`TRIM_FRAMES`; ``magnitude_span``, ``pass_metric``: see
+    :mod:`humrep_lab.verify.metrics`; ``length_scale_m``: orientation weight of the frame fit
+    (None: the trial's humerus length, else 0.3 m).
+    """
+
+    cutoff_hz: float | None = 8.0
+    order: int = 4
+    filter_desired: bool = False
+    estimate_rate: bool = True
+    max_rate_error: float = 0.10
+    min_overlap: float = 0.5
+    frame_fit: Literal["yaw", "none"] = "yaw"
+    origin: Literal["desired", "own"] = "desired"
+    derivative_clock: Literal["achieved", "desired"] = "achieved"
+    activity: str | None = None
+    trim_frames: tuple[int, int] | None = None
+    magnitude_span: MagnitudeSpan = "range"
+    pass_metric: PassMetric = "magnitude_of_difference"
+    length_scale_m: float | None = None
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.cutoff_hz is None or (np.isfinite(self.cutoff_hz) and self.cutoff_hz > 0),
+             "cutoff_hz", "a cut-off > 0 Hz or None"),
+            (isinstance(self.order, int) and self.order >= 1, "order", "an integer >= 1"),
+            (0 <= self.max_rate_error < 0.5, "max_rate_error", "0 <= value < 0.5"),
+            (0 < self.min_overlap <= 1, "min_overlap", "0 < value <= 1"),
+            (self.frame_fit in ("yaw", "none"), "frame_fit", "'yaw' or 'none'"),
+            (self.origin in ("desired", "own"), "origin", "'desired' or 'own'"),
+            (self.derivative_clock in ("achieved", "desired"), "derivative_clock",
+             "'achieved' or 'desired'"),
+            (self.magnitude_span in ("range", "max"), "magnitude_span", "'range' or 'max'"),
+            (self.pass_metric in ("magnitude_of_difference", "difference_of_magnitudes", "all"),
+             "pass_metric", "magnitude_of_difference, difference_of_magnitudes or all"),
+            (self.trim_frames is None or (len(self.trim_frames) == 2
+                                          and min(self.trim_frames) >= 0),
+             "trim_frames", "two frame counts >= 0"),
+            (self.length_scale_m is None or self.length_scale_m > 0, "length_scale_m",
+             "a length > 0 m or None"),
+        ]
+        for ok, name, expected in checks:
+            if not ok:
+                raise VerificationError(f"setting {name} = {getattr(self, name)!r}: expected "
+                                        f"{expected}")
+
+    def as_dict(self) -> dict:
+        """JSON-able settings."""
+        d = dataclasses.asdict(self)
+        d["trim_frames"] = None if self.trim_frames is None else list(self.trim_frames)
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class AchievedJoints:
+    """An achieved joint trajectory: ``times`` (N,) s, ``q`` (N, 6) rad (URDF), the placement
+    ``T_R_MC`` (lab in the robot base) and tool frame ``T_EE_H`` (humerus in the flange), m."""
+
+    times: Array
+    q: Array
+    T_R_MC: Array
+    T_EE_H: Array
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.times, dtype=float)
+        q = np.asarray(self.q, dtype=float)
+        if t.ndim != 1 or q.shape != (len(t), 6):
+            raise VerificationError(f"achieved joints: expected times (N,) and q (N, 6), got "
+                                    f"{t.shape} and {q.shape}")
+        for name in ("T_R_MC", "T_EE_H"):
+            T = np.asarray(getattr(self, name), dtype=float)
+            if T.shape != (4, 4) or not np.isfinite(T).all():
+                raise VerificationError(f"{name}: expected a finite (4, 4) pose, got {T.shape}")
+            object.__setattr__(self, name, T)
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "q", q)
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """How achieved was put onto desired: ``tau = offset_s + rate t`` and, for a tracked
+    trajectory, ``T_lab = [Rz(yaw_deg), translation_m] T_achieved``."""
+
+    offset_s: float
+    rate: float
+    yaw_deg: float
+    translation_m: tuple[float, float, float]
+    correlation: float
+
+
+@dataclass(frozen=True, eq=False)
+class VerificationResult:
+    """The comparison over the verification window (M frames), SI units.
+
+    ``times`` (M,) desired clock, ``achieved_times`` (M,) achieved clock; ``desired_signals``
+    and ``achieved_signals`` in the (ML, AP, IS) axes of ``axes`` (rows of ``R_axes_lab``
+    are those axes in the lab); ``T_lab_humerus_*`` the humerus poses used (M, 4, 4), lab frame,
+    the achieved interpolated at ``achieved_times``; ``nmae_percent[VAR][METRIC]``,
+    ``spans[VAR][AXIS or "magnitude"]`` (SI) and ``passed[VAR]``.
+    """
+
+    desired: str
+    achieved: str
+    activity: str
+    times: Array
+    achieved_times: Array
+    window_frames: tuple[int, int]
+    desired_signals: Signals
+    achieved_signals: Signals
+    T_lab_humerus_desired: Array
+    T_lab_humerus_achieved: Array
+    alignment: Alignment
+    axes: Axes
+    R_axes_lab: Array
+    nmae_percent: Mapping[str, Mapping[str, float]]
+    spans: Mapping[str, Mapping[str, float]]
+    passed: Mapping[str, bool]
+    settings: VerifySettings = field(default_factory=VerifySettings)
+    notes: tuple[str, ...] = ()
+
+    @property
+    def frames(self) -> int:
+        """Frames M in the verification window."""
+        return len(self.times)
+
+    @property
+    def all_passed(self) -> bool:
+        """True when every variable meets its goal."""
+        return all(self.passed.values())
+
+
+# -- helpers ---------------------------------------------------------------------------------
+def _uniform(t: Array, T: Array, notes: list[str]) -> tuple[Array, Array]:
+    d = np.diff(t)
+    dt = float(np.median(d))
+    if np.max(np.abs(d - dt)) <= _UNIFORM_RTOL * dt:
+        return t, T
+    n = int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+    t_new = t[0] + np.arange(n) * dt
+    notes.append(f"achieved resampled onto a uniform {dt * 1e3:.4g} ms clock (it was not "
+                 "uniform) before filtering")
+    return t_new, interpolate_poses(t, T, t_new)
+
+
+def _lowpass(t: Array, T: Array, s: VerifySettings) -> Array:
+    if s.cutoff_hz is None:
+        return T
+    return smooth_butterworth(Trajectory(times=t, T_lab_humerus=T), s.cutoff_hz,
+                              s.order).T_lab_humerus
+
+
+def _pose_channels(T: Array, T_ref: Array) -> Array:
+    p, w = pose_signals(T, T_ref)
+    return np.concatenate([p, w], axis=1)
+
+
+def _invariant_channels(T: Array) -> Array:
+    """Yaw- and translation-invariant (after mean removal) signals: height and the vertical
+    (lab z) components of the three humerus axes."""
+    return np.concatenate([T[:, 2, 3:4], T[:, 2, :3]], axis=1)
+
+
+def _name(obj: object, default: str) -> str:
+    for attr in ("source", "trial"):
+        v = getattr(obj, attr, "")
+        if v:
+            return str(v)
+    return default
+
+
+# -- the verification ------------------------------------------------------------------------
+def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
+           settings: VerifySettings = VerifySettings(), model: object | None = None
+           ) -> VerificationResult:
+    """Compare achieved against desired (module docstring); ``model`` is the robot model for
+    :class:`AchievedJoints` (default ``m20ia()``). Raises :class:`VerificationError`."""
+    s = settings
+    notes: list[str] = []
+    if len(desired) < 3:
+        raise VerificationError(f"desired: {len(desired)} frame(s), expected at least 3")
+    check_finite_poses(desired.T_lab_humerus, "desired")
+    t_d = desired.times
+    T_d = desired.T_lab_humerus
+    if s.filter_desired and s.cutoff_hz is not None:
+        T_d = smooth_butterworth(desired, s.cutoff_hz, s.order).T_lab_humerus
+    A, axes = thorax_axes(desired)
+    if axes == "lab":
+        notes.append("the desired trial has no thorax: lab axes x, y, z reported as ML, AP, IS")
+    activity = (parse_activity(s.activity) if s.activity else activity_of(desired))
+    trim = s.trim_frames if s.trim_frames is not None else TRIM_FRAMES[activity]
+
+    if isinstance(achieved, AchievedJoints):
+        t_a = achieved.times
+        if len(t_a) < 3:
+            raise VerificationError(f"achieved: {len(t_a)} frame(s), expected at least 3")
+        if not np.all(np.diff(t_a) > 0):
+            raise VerificationError("achieved: times are not strictly increasing")
+        T_a = achieved_from_joints(achieved.q, achieved.T_R_MC, achieved.T_EE_H, model)
+        fit = False
+    elif isinstance(achieved, Trajectory):
+        t_a, T_a = achieved.times, achieved.T_lab_humerus
+        fit = s.frame_fit == "yaw"
+    else:
+        raise VerificationError(f"achieved: expected a Trajectory or AchievedJoints, got "
+                                f"{type(achieved).__name__}")
+    if len(t_a) < 3:
+        raise VerificationError(f"achieved: {len(t_a)} frame(s), expected at least 3")
+    check_finite_poses(T_a, "achieved")
+    t_a, T_a = _uniform(t_a, T_a, notes)
+    T_a = _lowpass(t_a, T_a, s)
+
+    T_ref = T_d[0]
+    sig_d = _pose_channels(T_d, T_ref)
+    pose_groups = [[0, 1, 2], [3, 4, 5]]
+    kw = dict(estimate_rate=s.estimate_rate, max_rate_error=s.max_rate_error,
+              min_overlap=s.min_overlap)
+    G = np.eye(4)
+    if fit:
+        length = s.length_scale_m or desired.humerus_length or 0.3
+        ta = align_time(t_d, _invariant_channels(T_d), t_a, _invariant_channels(T_a),
+                        groups=[[0], [1, 2, 3]], **kw)
+        for _ in range(2):
+            tau = ta.achieved_time(t_d)
+            inside = (tau >= t_a[0]) & (tau <= t_a[-1])
+            if inside.sum() < 3:
+                raise VerificationError("frame fit: fewer than 3 desired frames overlap the "
+                                        "achieved record")
+            delta = fit_yaw_translation(T_d[inside],
+                                        G @ interpolate_poses(t_a, T_a, tau[inside]), length)
+            G = delta.T @ G
+            ta = align_time(t_d, sig_d, t_a, _pose_channels(G @ T_a, T_ref), groups=pose_groups,
+                            **kw)
+    else:
+        ta = align_time(t_d, sig_d, t_a, _pose_channels(T_a, T_ref), groups=pose_groups, **kw)
+    T_a = G @ T_a
+    yaw = float(np.degrees(np.arctan2(G[1, 0], G[0, 0])))
+
+    # -- window --------------------------------------------------------------------------
+    n = len(t_d)
+    tau_all = ta.achieved_time(t_d)
+    eps = 1e-9
+    idx = np.arange(n)
+    win = ((tau_all >= t_a[0] - eps) & (tau_all <= t_a[-1] + eps)
+           & (idx >= trim[0]) & (idx < n - trim[1]))
+    if win.sum() < 3:
+        raise VerificationError(
+            f"the verification window has {int(win.sum())} frame(s): the achieved record "
+            f"covers desired {max(t_d[0], (t_a[0] - ta.offset_s) / ta.rate):.3f}.."
+            f"{min(t_d[-1], (t_a[-1] - ta.offset_s) / ta.rate):.3f} s and {trim[0]}+{trim[1]} "
+            "end frames are trimmed")
+    sel = np.flatnonzero(win)
+    first, last = int(sel[0]), int(sel[-1])
+    tau = tau_all[win]
+
+    # -- signals -------------------------------------------------------------------------
+    kin_d = kinematic_signals(t_d, T_d, T_ref).take(win)
+    T_dw = T_d[win]
+    T_aw = interpolate_poses(t_a, T_a, tau)
+    if s.origin == "desired":
+        T_ref_a = T_ref
+    else:
+        T_ref_a = interpolate_poses(t_a, T_a, np.array([tau_all[0]]))[0]
+        if not t_a[0] <= tau_all[0] <= t_a[-1]:
+            notes.append("origin 'own': the achieved record starts after the desired first "
+                         "waypoint; its first sample is the reference")
+    kin_a_full = kinematic_signals(t_a, T_a, T_ref_a)
+    k = ta.rate if s.derivative_clock == "desired" else 1.0
+    p_a, w_a = pose_signals(T_aw, T_ref_a)
+    w_a = nearest_equivalent_rotvecs(w_a, kin_d.orientation)
+    kin_a = Signals(
+        position=p_a, orientation=w_a,
+        linear_velocity=k * interp_rows(t_a, kin_a_full.linear_velocity, tau),
+        angular_velocity=k * interp_rows(t_a, kin_a_full.angular_velocity, tau),
+        linear_acceleration=k**2 * interp_rows(t_a, kin_a_full.linear_acceleration, tau),
+        angular_acceleration=k**2 * interp_rows(t_a, kin_a_full.angular_acceleration, tau))
+    # geodesic orientation error rotvec((R_d R_ref^T)(R_a R_ref_a^T)^T), lab frame
+    R_rel_d = T_dw[:, :3, :3] @ T_ref[:3, :3].T
+    R_rel_a = T_aw[:, :3, :3] @ T_ref_a[:3, :3].T
+    e_rot = relative_rotvecs(_as_pose(R_rel_d), _as_pose(R_rel_a))
+
+    D = kin_d.rotated(A)
+    Aa = kin_a.rotated(A)
+    e_rot = e_rot @ A.T
+    nmae: dict[str, dict[str, float]] = {}
+    spans: dict[str, dict[str, float]] = {}
+    for var in VARIABLES:
+        nmae[var], spans[var] = variable_nmae(
+            D[var], Aa[var], e_rot if var == "orientation" else None,
+            magnitude_span=s.magnitude_span)
+    return VerificationResult(
+        desired=_name(desired, "desired"), achieved=_name(achieved, "achieved"),
+        activity=activity.value, times=t_d[win].copy(), achieved_times=tau.copy(),
+        window_frames=(first, last + 1), desired_signals=D, achieved_signals=Aa,
+        T_lab_humerus_desired=T_dw.copy(), T_lab_humerus_achieved=T_aw,
+        alignment=Alignment(offset_s=ta.offset_s, rate=ta.rate, yaw_deg=yaw,
+                            translation_m=tuple(float(v) for v in G[:3, 3]),
+                            correlation=ta.correlation),
+        axes=axes, R_axes_lab=A, nmae_percent=nmae, spans=spans,
+        passed=passes(nmae, s.pass_metric), settings=s, notes=tuple(notes))
+
+
+def _as_pose(R: Array) -> Array:
+    T = np.zeros((len(R), 4, 4))
+    T[:, :3, :3] = R
+    T[:, 3, 3] = 1.0
+    return T
+
+
+# -- files -----------------------------------------------------------------------------------
+def _num(v: float, digits: int = 6) -> float | None:
+    return round(float(v), digits) if np.isfinite(v) else None
+
+
+def summary(result: VerificationResult) -> dict:
+    """The ``verification.json`` document (file contract in the module of :func:`verify`)."""
+    r = result
+    al = r.alignment
+    return {
+        "desired": r.desired,
+        "achieved": r.achieved,
+        "frames": r.frames,
+        "window": {"start_s": _num(r.times[0], 9), "end_s": _num(r.times[-1], 9)},
+        "alignment": {"offset_s": _num(al.offset_s, 9), "rate": _num(al.rate, 9),
+                      "yaw_deg": _num(al.yaw_deg, 6),
+                      "translation_m": [_num(v, 9) for v in al.translation_m],
+                      "correlation": _num(al.correlation, 9)},
+        "axes": r.axes,
+        "nmae_percent": {v: {k: _num(x) for k, x in r.nmae_percent[v].items()}
+                         for v in VARIABLES},
+        "goals_percent": {k: int(g) if float(g).is_integer() else g
+                          for k, g in GOALS_PERCENT.items()},
+        "pass": {v: bool(r.passed[v]) for v in VARIABLES},
+        "settings": r.settings.as_dict(),
+        "humrep_lab_version": __version__,
+        # additions beyond the contract (readers may ignore them)
+        "activity": r.activity,
+        "window_frames": list(r.window_frames),
+        "spans_si": {v: {k: _num(x, 9) for k, x in r.spans[v].items()} for v in VARIABLES},
+        "R_axes_lab": np.round(r.R_axes_lab, 12).tolist(),
+        "notes": list(r.notes),
+    }
+
+
+def signals_frame(result: VerificationResult) -> pd.DataFrame:
+    """The ``signals.parquet`` table: ``t`` (desired clock, s), ``achieved_t`` (achieved clock,
+    s), ``{src}_{VAR}_{axis}`` (SI) and ``{src}_hum_r11..r33, {src}_hum_px..pz`` (lab, m)."""
+    cols: dict[str, ArrayLike] = {"t": result.times, "achieved_t": result.achieved_times}
+    for src, sig in (("desired", result.desired_signals), ("achieved", result.achieved_signals)):
+        for var in VARIABLES:
+            for j, ax in enumerate(AXES):
+                cols[f"{src}_{var}_{ax}"] = sig[var][:, j]
+    for src, T in (("desired", result.T_lab_humerus_desired),
+                   ("achieved", result.T_lab_humerus_achieved)):
+        for i in range(3):
+            for j in range(3):
+                cols[f"{src}_hum_r{i + 1}{j + 1}"] = T[:, i, j]
+        for i, c in enumerate("xyz"):
+            cols[f"{src}_hum_p{c}"] = T[:, i, 3]
+    return pd.DataFrame(cols)
+
+
+def write_verification(result: VerificationResult, out_dir: str | Path) -> dict:
+    """Write ``verification.json`` and ``signals.parquet`` into ``out_dir`` (atomically);
+    return the JSON document written."""
+    out = Path(out_dir)
+    doc = summary(result)
+    with atomic_path(out / "signals.parquet") as tmp:
+        signals_frame(result).to_parquet(tmp, index=False)
+    with atomic_write(out / "verification.json") as f:
+        json.dump(doc, f, indent=2, allow_nan=False)
+    return doc
+
+
+__all__ = ["TRIM_FRAMES", "AchievedJoints", "Alignment", "TimeAlignment", "VerificationError",
+           "VerificationResult", "VerifySettings", "signals_frame", "summary", "verify",
+           "write_verification"]
