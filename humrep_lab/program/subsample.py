@@ -22,16 +22,18 @@ removal gives the smallest **maximum of the three tied ranks** of the candidates
 candidate's error is the maximum over the frames its removal would merge), ties to the first
 index, until ``floor((1 - keep) N)`` frames are gone. It returns the reference's selection exactly
 (``benchmarks/reference_subsample.py`` re-implements the O(N^2) loop and the tests compare them),
-but in near-linear time (measured exponent ~1.0 against the reference's 2.0):
+but in near-linear time (a removal costs O(log N) rank queries; measured time exponent 1.1-1.3 on
+this machine, memory effects included, against the reference's 2.0):
 
 * a removal changes only its two neighbours' candidate errors; they alone are recomputed;
 * each metric keeps its candidates' errors in a blocked sorted list, so a value's doubled tied
-  rank ``#less + #less-or-equal + 1`` costs two bisections;
-* a lazy heap holds lower bounds of every candidate's score. A removal deletes three keys per
-  metric; deleting a key lowers another candidate's doubled rank by at most 2 and inserting never
-  lowers it, so a bound goes stale by at most a known drift per removal (tightened: keys far
-  above the winning ranks do not count, see ``_greedy``). Popping while a bound can still beat
-  the best exact score found gives the exact argmin, ties to the smallest index.
+  rank ``#less + #less-or-equal + 1`` costs two bisections (four for a tied value);
+* branch and bound over three lazy heaps, one per metric, keyed by the candidates' errors (not
+  their ranks, which drift with every removal). A candidate waits in the heap of the metric of
+  its largest rank, so a heap's top gives a lower bound of the scores in that heap (exact for
+  most); popping the smallest bound while it can still beat the best exact score found gives
+  the exact argmin, ties to the smallest index, after about 1.3 pops per removal (see
+  ``_greedy``).
 
 Zero-length chords (the robot standing still, e.g. padded ends) make the reference's position
 error NaN (``u = 0 / 0``). By default (``zero_chord="point"``) the chord degenerates to its point:
@@ -74,8 +76,6 @@ ITP_S = 0.008
 """FANUC controller interpolation period (s)."""
 
 _ERROR_NAMES = ("proximal", "distal", "orientation")
-_LEVEL_FACTOR = 4  # H = 4 * winning score + 64
-_REBUILD_AT = 0.5
 _BLOCK = 1024  # sorted-list block length: insert/delete cost ~ O(block + log N)
 
 
@@ -320,16 +320,6 @@ class _RankedValues:
         self._total += 1
         self._offsets = None
 
-    def value_at(self, k: int) -> float:
-        """The k-th smallest value (0-based); +inf past the end."""
-        if k >= self._total:
-            return math.inf
-        offsets = self._offsets
-        if offsets is None:
-            offsets = self._offsets = list(accumulate(map(len, self._blocks), initial=0))
-        j = bisect_right(offsets, k) - 1
-        return self._blocks[j][k - offsets[j]]
-
     def remove(self, v: float) -> None:
         j = bisect_left(self._maxes, v)
         blk = self._blocks[j]
@@ -340,6 +330,28 @@ class _RankedValues:
             del self._blocks[j], self._maxes[j]
         self._total -= 1
         self._offsets = None
+
+    def replace(self, old: float, new: float) -> None:
+        """Remove ``old`` (present; NaN: nothing) and add ``new`` (NaN: nothing)."""
+        if old == old:
+            blocks, maxes = self._blocks, self._maxes
+            j = bisect_left(maxes, old)
+            blk = blocks[j]
+            if (new == new and (j == 0 or maxes[j - 1] < new)
+                    and (new <= maxes[j] or j + 1 == len(maxes))):
+                del blk[bisect_left(blk, old)]  # new stays in old's block: offsets unchanged
+                insort(blk, new)
+                maxes[j] = blk[-1]
+                return
+            del blk[bisect_left(blk, old)]
+            if blk:
+                maxes[j] = blk[-1]
+            else:
+                del blocks[j], maxes[j]
+            self._total -= 1
+            self._offsets = None
+        if new == new:
+            self.add(new)
 
 
 def _initial_ranks(err: list[list[float]], live: list[int]) -> NDArray[np.int64]:
@@ -354,19 +366,23 @@ def _initial_ranks(err: list[list[float]], live: list[int]) -> NDArray[np.int64]
     return out
 
 
+_OTHERS = ((1, 2), (2, 0), (0, 1))
+
+
 def _greedy(S: Array, n_remove: int, zero_chord: ZeroChord) -> Indices:
     """Kept indices after ``n_remove`` greedy removals (requires n_remove <= N - 2).
 
-    Scores are ``2 * max tied rank`` (integers), exactly the reference's order. Branch and
-    bound over three heaps, one per metric, keyed by the candidates' **errors** (which do not
-    change until a neighbour is removed) rather than their ranks (which drift with every
-    removal): each candidate waits in the heap of the metric that gave its largest rank when it
-    was last ranked. A doubled rank is increasing in the error, so a heap's top has the
-    smallest current rank of its metric, a lower bound of the scores of everything in that
-    heap (a rank is at most the max). Popping the smallest (bound, index) over the three tops
-    while it can still beat the best exact score found gives the exact argmin (smallest score,
-    then smallest index); a popped candidate is ranked in its other metrics only while it can
-    win, and goes back to the heap of its largest rank.
+    Scores are ``2 * max tied rank`` (integers), exactly the reference's order, found by branch
+    and bound over three lazy heaps, one per metric, keyed by the candidates' **errors** (fixed
+    until a neighbour is removed) rather than their ranks (which drift with every removal). Each
+    candidate waits in the heap of the metric that gave its largest rank when it was last
+    ranked. A doubled rank increases with the error, so the top of a heap has the smallest
+    current rank in that metric: a lower bound of the score (the max of the ranks) of every
+    candidate in it, and exact for those still maxed by that metric. Popping the smallest
+    ``(bound, index)`` of the three tops while it can still beat the best ``(score, index)``
+    found gives the exact argmin (smallest score, then smallest index). A popped candidate is
+    ranked in its other metrics only while it can still win, and goes back to the heap of its
+    largest known rank (about 1.3 candidates popped per removal on the benchmark motion).
     """
     n = len(S)
     if n_remove == 0:
@@ -374,16 +390,15 @@ def _greedy(S: Array, n_remove: int, zero_chord: ZeroChord) -> Indices:
     ref = zero_chord == "reference"
     inner = np.arange(1, n - 1)
     E = _chord_max(S, inner - 1, inner + 1, zero_chord)
-    # candidate errors per metric; entries n, n + 1, n + 2: +inf sentinels of the three heaps
-    err: list[list[float]] = [[math.nan] * n + [math.inf] * 3 for _ in range(3)]
+    err: list[list[float]] = [[math.nan] * n for _ in range(3)]   # candidate errors per metric
     for m in range(3):
         err[m][1:n - 1] = E[:, m].tolist()
     sets = [_RankedValues([v for v in col[1:n - 1] if v == v]) for col in err]
     ranks = [st.twice_rank for st in sets]
-    M = n + 3
-    where = [-1] * n + [0, 1, 2]      # the heap holding each candidate (-1: popped or removed)
+    M = n + 1
+    where = [-1] * n                  # the heap holding each candidate (-1: popped or removed)
     ids = list(range(1, n - 1))
-    heaps: list[list[tuple[float, int]]] = [[(math.inf, n + m)] for m in range(3)]
+    heaps: list[list[tuple[float, int]]] = [[], [], []]
     for i, g in zip(ids, _initial_ranks(err, ids).argmax(axis=0).tolist(), strict=True):
         where[i] = g
         heaps[g].append((err[g][i], i))
@@ -395,41 +410,71 @@ def _greedy(S: Array, n_remove: int, zero_chord: ZeroChord) -> Indices:
     rows = S.tolist()
     pop, push = heapq.heappop, heapq.heappush
     never = (1 << 62) * M
-
-    def top(m: int) -> int:
-        """``bound * M + index`` of heap m's top, stale entries dropped."""
-        h, e = heaps[m], err[m]
-        while True:
-            v, i = h[0]
-            if where[i] == m and e[i] == v:
-                return ranks[m](v) * M + i
-            pop(h)
-
+    empty = 2 * never                  # the code of an empty heap's top: never popped
+    err0, err1, err2 = err
+    rank0, rank1, rank2 = ranks
+    h0, h1, h2 = heaps
+    st0, st1, st2 = sets
     for _ in range(n_remove):
+        # the heaps' tops as ``bound * M + index`` (stale entries: moved, re-valued or removed)
+        c0 = c1 = c2 = empty
+        while h0:
+            v, i = h0[0]
+            if where[i] == 0 and err0[i] == v:
+                c0 = rank0(v) * M + i
+                break
+            pop(h0)
+        while h1:
+            v, i = h1[0]
+            if where[i] == 1 and err1[i] == v:
+                c1 = rank1(v) * M + i
+                break
+            pop(h1)
+        while h2:
+            v, i = h2[0]
+            if where[i] == 2 and err2[i] == v:
+                c2 = rank2(v) * M + i
+                break
+            pop(h2)
         bk, best = never, n                # best score * M + best index
         seen: list[tuple[int, int]] = []   # popped candidates and the heap to put them back in
-        tops = [top(0), top(1), top(2)]
         while True:
-            c = min(tops)
+            if c0 <= c1 and c0 <= c2:
+                g, c = 0, c0
+            elif c1 <= c2:
+                g, c = 1, c1
+            else:
+                g, c = 2, c2
             if c > bk:
                 break
-            g = tops.index(c)
-            _, i = pop(heaps[g])
+            h = heaps[g]
+            i = pop(h)[1]
             where[i] = -1
             sc, arg = c // M, g
-            for m in (0, 1, 2):
-                if m != g:
-                    x = err[m][i]
-                    if x == x:
-                        r = ranks[m](x)
-                        if r > sc:
-                            sc, arg = r, m
-                            if sc * M + i > bk:
-                                break
+            for m in _OTHERS[g]:
+                x = err[m][i]
+                if x == x:
+                    r = ranks[m](x)
+                    if r > sc:
+                        sc, arg = r, m
+                        if sc * M + i > bk:
+                            break
             if sc * M + i < bk:
                 bk, best = sc * M + i, i
             seen.append((i, arg))
-            tops[g] = top(g)
+            e, c = err[g], empty
+            while h:
+                v, j = h[0]
+                if where[j] == g and e[j] == v:
+                    c = ranks[g](v) * M + j
+                    break
+                pop(h)
+            if g == 0:
+                c0 = c
+            elif g == 1:
+                c1 = c
+            else:
+                c2 = c
         for i, m in seen:
             if i != best:
                 where[i] = m
@@ -437,26 +482,27 @@ def _greedy(S: Array, n_remove: int, zero_chord: ZeroChord) -> Indices:
         w = best
         a, b = prev[w], nxt[w]
         nxt[a], prev[b] = b, a
-        for m, st in enumerate(sets):
-            x = err[m][w]
-            if x == x:
-                st.remove(x)
+        x = err0[w]
+        if x == x:
+            st0.remove(x)
+        x = err1[w]
+        if x == x:
+            st1.remove(x)
+        st2.remove(err2[w])                # orientation errors are never NaN
         for c, s, e in ((a, prev[a], b), (b, a, nxt[b])):
             if c == 0 or c == last:
                 continue
-            new = _chord_max_py(rows, s, e, ref)
-            for m, st in enumerate(sets):
-                old, x = err[m][c], new[m]
-                if old == old:
-                    st.remove(old)
-                err[m][c] = x
-                if x == x:
-                    st.add(x)
+            new = n0, n1, n2 = _chord_max_py(rows, s, e, ref)
+            st0.replace(err0[c], n0)
+            st1.replace(err1[c], n1)
+            st2.replace(err2[c], n2)
+            err0[c], err1[c], err2[c] = new
             g = where[c]
-            if new[g] != new[g]:
-                g = 2                      # never NaN (orientation)
+            x = new[g]
+            if x != x:
+                g, x = 2, n2
             where[c] = g
-            push(heaps[g], (new[g], c))
+            push(heaps[g], (x, c))
     kept = [0]
     while kept[-1] != last:
         kept.append(nxt[kept[-1]])

@@ -11,10 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import humrep_lab.program.subsample as subsample_module
 from humrep_lab.geometry import exp_so3, make_pose, rot_x, rot_z
 from humrep_lab.program.subsample import (
     _chord_max,
     _chord_max_py,
+    _RankedValues,
     _signal_table,
     error_summary,
     humerus_signals,
@@ -98,6 +100,59 @@ def test_reference_mode_reproduces_nan_semantics(rng):
     assert np.isnan(E[1:-1, 0]).sum() > 40 and not np.isnan(E[1:-1, 2]).any()
     np.testing.assert_array_equal(subsample_nonuniform(T, L, zero_chord="reference"),
                                   reference(T))
+
+
+@pytest.mark.parametrize("block", [1, 2, 5])
+def test_matches_reference_with_many_sorted_list_blocks(rng, monkeypatch, block):
+    """Tiny blocks: the rank lists' splits, emptied blocks and cross-block moves all happen."""
+    monkeypatch.setattr(subsample_module, "_BLOCK", block)
+    T = smooth_motion(260, rng, noise=0.1)
+    T[:40] = T[40]                                     # zero chords: NaN errors in "reference"
+    T[:, :3, 3] = np.round(T[:, :3, 3] / 2e-3) * 2e-3  # coarse positions: many tied errors
+    for keep in (0.2, 0.35):
+        np.testing.assert_array_equal(subsample_nonuniform(T, L, keep, zero_chord="reference"),
+                                      reference(T, keep))
+
+
+def test_matches_reference_when_a_chord_closes_a_loop():
+    """Back at the start point: a merged chord becomes zero-length (NaN in "reference" mode) for
+    a candidate ranked by a position metric, which must then wait on its orientation rank."""
+    T = polyline([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 0, 0], [1, 0, 0]], 8)
+    T2 = T.copy()
+    T2[:, :3, :3] = rot_z(np.linspace(0.0, 1.0, len(T)))
+    for P in (T, T2):
+        for keep in (0.1, 0.2):
+            np.testing.assert_array_equal(subsample_nonuniform(P, L, keep, zero_chord="reference"),
+                                          reference(P, keep))
+
+
+def test_ranked_values_match_a_sorted_list(rng, monkeypatch):
+    monkeypatch.setattr(subsample_module, "_BLOCK", 3)
+    pool = [0.0, 0.0, 0.5, 1.0, 1.0, 1.0, 2.0, *rng.integers(0, 6, 30).tolist()]
+    vals = [float(v) for v in pool]
+    st = _RankedValues(vals)
+    for _ in range(400):
+        op = rng.integers(0, 3)
+        if op == 0 or not vals:
+            v = float(rng.integers(0, 8))
+            st.add(v)
+            vals.append(v)
+        elif op == 1:
+            v = vals.pop(int(rng.integers(len(vals))))
+            st.remove(v)
+        else:
+            old = vals.pop(int(rng.integers(len(vals))))
+            new = math.nan if rng.random() < 0.2 else float(rng.integers(0, 8))
+            st.replace(old, new)
+            if new == new:
+                vals.append(new)
+        s = sorted(vals)
+        for v in set(vals):
+            lt = sum(x < v for x in s)
+            assert st.twice_rank(v) == lt + lt + s.count(v) + 1
+    st.replace(math.nan, 3.0)                          # NaN old: only an insertion
+    vals.append(3.0)
+    assert st.twice_rank(3.0) == 2 * sum(x < 3.0 for x in vals) + vals.count(3.0) + 1
 
 
 def test_kernels_are_bit_identical(rng):
