@@ -95,28 +95,48 @@ def settings_from_args(args: argparse.Namespace):
         pass_metric=args.pass_metric)
 
 
+DEFAULT_HUMERUS_LENGTH_M = 0.30   # kinetics when the trial does not record the bone length
+
+
 def run(args: argparse.Namespace) -> int:
     """Handler of ``humrep verify``; returns the exit code (0 all goals met, 1 a goal failed)."""
     import dataclasses
 
+    from humrep_lab.motion.activities import Activity, activity_of, parse_activity
     from humrep_lab.motion.io import read_trajectory
     from humrep_lab.verify.verification import verify, write_verification
 
     settings = settings_from_args(args)
     desired_path = Path(args.desired)
     desired = read_trajectory(desired_path)
+    if activity_of(desired) is Activity.GENERIC:        # e.g. UEK_015_JJ_free_01.parquet
+        named = parse_activity(desired_path.name, strict=False)
+        if named is not Activity.GENERIC:
+            desired = desired.replace(activity=named.value)
     achieved_path = Path(args.achieved)
     achieved = load_achieved(achieved_path, Path(args.mapping) if args.mapping else None,
                              Path(args.toolframe) if args.toolframe else None)
     result = verify(desired, achieved, settings=settings)
     result = dataclasses.replace(result, desired=str(desired_path), achieved=str(achieved_path))
     doc = write_verification(result, args.out)
+    kin = None
+    if not args.no_kinetics:
+        from humrep_lab.verify.verify_kinetics import write_kinetics
+
+        kin = write_kinetics(result, desired.humerus_length or DEFAULT_HUMERUS_LENGTH_M,
+                             args.out)
     ok = result.all_passed
     if args.json:
         print(json.dumps({"out": str(args.out), "frames": doc["frames"], "axes": doc["axes"],
                           "alignment": doc["alignment"], "nmae_percent": doc["nmae_percent"],
                           "goals_percent": doc["goals_percent"], "pass": doc["pass"],
-                          "all_pass": ok}, allow_nan=False))
+                          "all_pass": ok,
+                          "kinetics_percent": None if kin is None else {
+                              name: {"nmae": e["nmae_percent"],
+                                     "error_at_peak": e["error_at_peak_percent"]}
+                              for name, e in kin["errors"].items()
+                              if name in ("axial_force", "bending_moment",
+                                          "torsional_moment")}}, allow_nan=False))
     else:
         al = doc["alignment"]
         print(f"{desired_path.name} vs {achieved_path.name}: {doc['frames']} frames "
@@ -132,10 +152,17 @@ def run(args: argparse.Namespace) -> int:
                            for k in ("ML", "AP", "IS", "magnitude_of_difference",
                                      "difference_of_magnitudes"))
             print(f"  {var:28s}{vals}  {goal:4d}  {'yes' if doc['pass'][var] else 'NO'}")
+        if kin is not None:
+            print("  kinetics at the interface (desired peak; nMAE %, error at peak %): " +
+                  "; ".join(f"{name.replace('_', ' ')} {kin['peaks'][name]['desired']:.1f} "
+                            f"({kin['errors'][name]['nmae_percent']:.1f}, "
+                            f"{kin['errors'][name]['error_at_peak_percent']:.1f})"
+                            for name in ("axial_force", "bending_moment", "torsional_moment")))
         for note in doc["notes"]:
             print(f"  note: {note}")
-        print(f"  wrote {Path(args.out) / 'verification.json'}, "
-              f"{Path(args.out) / 'signals.parquet'}")
+        names = ["verification.json", "signals.parquet"]
+        names += [] if kin is None else ["kinetics.json", "kinetics.parquet"]
+        print("  wrote " + ", ".join(str(Path(args.out) / n) for n in names))
     return 0 if ok else 1
 
 
@@ -153,6 +180,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--toolframe", default=None, metavar="TF.csv",
                    help="tool frame overriding the mapping's T_EE_H (first row)")
     p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--no-kinetics", action="store_true",
+                   help="skip the interface loads (kinetics.parquet / kinetics.json)")
     p.add_argument("--json", action="store_true", help="print one JSON line")
     p.add_argument("--cutoff", type=number(float, minimum=0, what="a cut-off >= 0 Hz"),
                    default=8.0, help="Butterworth cut-off of the achieved, Hz (0: no filter)")

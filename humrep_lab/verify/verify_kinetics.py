@@ -1,0 +1,86 @@
+"""Kinetics of a verification: the interface loads of the desired and the achieved motion.
+
+Both are computed from the humerus poses the verification compared (lab frame): the desired on
+its own clock, the achieved on the achieved clock (physical time, so a slow robot gives smaller
+inertial loads, as it would on the bench), then compared frame by frame, i.e. on the desired
+clock after the time alignment. Written as ``kinetics.parquet`` and ``kinetics.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from humrep_lab import __version__
+from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.motion.activities import parse_activity
+from humrep_lab.verify.kinetics import (
+    ELBOW_FLEXION_DEG,
+    Loads,
+    ProsthesisModel,
+    interface_loads,
+    kinetic_errors,
+)
+from humrep_lab.verify.verification import VerificationResult
+
+COLUMNS = {"axial_force": "axial_force_N", "bending_moment": "bending_moment_Nm",
+           "torsional_moment": "torsional_moment_Nm"}
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    return value
+
+
+def verification_loads(result: VerificationResult, humerus_length: float
+                       ) -> tuple[ProsthesisModel, Loads, Loads, dict[str, Any]]:
+    """(model, desired loads, achieved loads on the desired clock, errors) of a verification."""
+    activity = parse_activity(result.activity, strict=False)
+    model = ProsthesisModel.for_activity(activity, humerus_length)
+    desired = interface_loads(result.times, result.T_lab_humerus_desired, model)
+    achieved = interface_loads(result.achieved_times, result.T_lab_humerus_achieved, model)
+    achieved = dataclasses.replace(achieved, times=desired.times)
+    return model, desired, achieved, kinetic_errors(desired, achieved, activity=activity)
+
+
+def write_kinetics(result: VerificationResult, humerus_length: float, out_dir: str | Path
+                   ) -> dict[str, Any]:
+    """Write ``kinetics.parquet`` (t, desired_/achieved_ axial force N, bending and torsional
+    moments N·m) and ``kinetics.json`` (model, errors); return the JSON document."""
+    out = Path(out_dir)
+    model, desired, achieved, errors = verification_loads(result, humerus_length)
+    frame = pd.DataFrame({"t": desired.times})
+    for src, loads in (("desired", desired), ("achieved", achieved)):
+        for name, col in COLUMNS.items():
+            frame[f"{src}_{col}"] = loads.scalar(name)
+    with atomic_path(out / "kinetics.parquet") as tmp:
+        frame.to_parquet(tmp, index=False)
+    doc = {
+        "activity": result.activity,
+        "model": {"humerus_length_m": humerus_length, "mass_kg": model.mass,
+                  "elbow_flexion_deg": ELBOW_FLEXION_DEG.get(
+                      parse_activity(result.activity, strict=False)),
+                  "com_from_interface_m": [float(v) for v in model.com]},
+        "peaks": {name: {"desired": float(abs(desired.scalar(name)).max()),
+                         "achieved": float(abs(achieved.scalar(name)).max())}
+                  for name in COLUMNS},
+        "errors": {name: {"nmae_percent": e["mae_pct"],
+                          "error_at_peak_percent": e["error_at_peak_pct"],
+                          "span": e["span"], **{k: v for k, v in e.items()}}
+                   for name, e in errors.items()},
+        "humrep_lab_version": __version__,
+    }
+    doc = _clean(doc)
+    with atomic_write(out / "kinetics.json") as f:
+        json.dump(doc, f, indent=2, allow_nan=False)
+    return doc

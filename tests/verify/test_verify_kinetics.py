@@ -1,0 +1,61 @@
+"""The kinetics step of ``humrep verify``: contract files, and loads that agree with a direct
+computation from the humerus poses."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from humrep_lab.cli import main
+from humrep_lab.motion.io import write_trajectory
+from humrep_lab.verify.kinetics import ProsthesisModel, interface_loads
+
+from .test_verify_cli import desired_traj
+
+
+@pytest.fixture
+def trial(tmp_path):
+    d = desired_traj().replace(humerus_length=0.31)
+    write_trajectory(d, tmp_path / "UEK_001_JJ_01.parquet")
+    write_trajectory(d, tmp_path / "same.parquet")
+    return d, tmp_path
+
+
+def test_kinetics_files_follow_the_contract(trial, capsys):
+    d, tmp = trial
+    out = tmp / "out"
+    rc = main(["verify", "--desired", str(tmp / "UEK_001_JJ_01.parquet"), "--achieved",
+               str(tmp / "same.parquet"), "--out", str(out), "--json"])
+    assert rc == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(line["kinetics_percent"]) == {"axial_force", "bending_moment",
+                                             "torsional_moment"}
+    frame = pd.read_parquet(out / "kinetics.parquet")
+    for src in ("desired", "achieved"):
+        for col in ("axial_force_N", "bending_moment_Nm", "torsional_moment_Nm"):
+            assert f"{src}_{col}" in frame.columns
+    doc = json.loads((out / "kinetics.json").read_text())
+    assert doc["model"]["humerus_length_m"] == 0.31 and doc["activity"] == "JJ"
+    for name in ("axial_force", "bending_moment", "torsional_moment"):
+        e = doc["errors"][name]
+        assert e["nmae_percent"] < 2.0          # same motion: only the 8 Hz filter differs
+        assert e["span"] > 0
+    # the desired loads are those of the trial's poses with the JJ model (interior frames: at
+    # the window's two ends the differences are one-sided there, central in the full trial)
+    model = ProsthesisModel.for_activity("JJ", 0.31)
+    ref = interface_loads(d.times, d.T_lab_humerus, model)
+    t = frame["t"].to_numpy()[2:-2]
+    np.testing.assert_allclose(frame["desired_axial_force_N"].to_numpy()[2:-2],
+                               np.interp(t, ref.times, ref.axial_force), rtol=1e-6, atol=1e-6)
+
+
+def test_no_kinetics_option(trial):
+    _, tmp = trial
+    out = tmp / "out2"
+    rc = main(["verify", "--desired", str(tmp / "UEK_001_JJ_01.parquet"), "--achieved",
+               str(tmp / "same.parquet"), "--out", str(out), "--no-kinetics"])
+    assert rc == 0
+    assert not (out / "kinetics.json").exists() and (out / "verification.json").exists()
