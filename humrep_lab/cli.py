@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     from humrep_lab.program import cli as program_cli
     from humrep_lab.robot import cli as robot_cli
     from humrep_lab.verify import cli as verify_cli
+    from humrep_lab.verify import report_cli
 
     parser = _Parser(prog="humrep", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"humrep_lab {__version__}")
@@ -46,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     mapping_cli.register(sub)
     program_cli.register(sub)
     verify_cli.register(sub)
+    report_cli.register(sub)
     demo.register(sub)
     return parser
 

@@ -2,17 +2,23 @@
 
 read (ASF/AMC) → window 0–3.8 s → resample 200 Hz → Gaussian smoothing → map against the
 paper's 36 virtual tool frames → subsample and write the FANUC programs → predict their
-execution with the controller model. Later stages (verification, kinetics) join this chain as
-they land.
+execution with the controller model → observe the achieved humerus as a tracker would (100 Hz,
+its own clock running 0.2 % fast, 0.1 mm / 0.05° noise, in the robot frame) → verify (time and
+yaw alignment, nMAE per thorax axis) → interface kinetics → report.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from importlib import resources
 from pathlib import Path
+
+import numpy as np
+
+from humrep_lab.motion.trajectory import Trajectory
 
 
 def bundled_trial() -> Path:
@@ -20,7 +26,25 @@ def bundled_trial() -> Path:
     return Path(str(resources.files("humrep_lab").joinpath("data/cmu_14_14/14_14.amc")))
 
 
-def run_demo(out_dir: Path, n_toolframes: int = 36) -> dict:
+def tracker_view(times: np.ndarray, q: np.ndarray, T_EE_H: np.ndarray,
+                 rng: np.random.Generator, rate_hz: float = 100.0, clock_rate: float = 1.002,
+                 noise_m: float = 1e-4, noise_rad: float = np.radians(0.05)) -> Trajectory:
+    """The humerus of a joint run (robot base frame) as a tracker would record it: sampled at
+    ``rate_hz`` on a clock running ``clock_rate`` times too fast, with isotropic position and
+    orientation noise. A stand-in until the simulated tracker exists."""
+    from humrep_lab.geometry import exp_so3, interpolate_poses, make_pose
+    from humrep_lab.robot import fk, m20ia
+
+    T = fk(m20ia(), q, T_EE_H)
+    t_true = np.arange(times[0], times[-1], 1.0 / rate_hz)
+    T_obs = interpolate_poses(times, T, t_true)
+    noise = make_pose(exp_so3(rng.normal(0.0, noise_rad, (len(t_true), 3))),
+                      rng.normal(0.0, noise_m, (len(t_true), 3)))
+    return Trajectory(times=(t_true - t_true[0]) * clock_rate, T_lab_humerus=T_obs @ noise,
+                      source="demo tracker")
+
+
+def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
     """Run the chain and write its outputs into ``out_dir``; returns the summary."""
     from humrep_lab.mapping.report import write_outputs
     from humrep_lab.mapping.sweep import map_toolframes
@@ -28,6 +52,9 @@ def run_demo(out_dir: Path, n_toolframes: int = 36) -> dict:
     from humrep_lab.motion.cli import ConvertSettings, prepare
     from humrep_lab.motion.io import read_trajectory, write_trajectory
     from humrep_lab.program.motion_program import build_program, to_tp
+    from humrep_lab.verify.report import trial_report
+    from humrep_lab.verify.verification import verify, write_verification
+    from humrep_lab.verify.verify_kinetics import write_kinetics
     from instruments.fanuc.controller_model import simulate
     from instruments.fanuc.ls import save_ls
 
@@ -51,6 +78,18 @@ def run_demo(out_dir: Path, n_toolframes: int = 36) -> dict:
     main, init = to_tp(mp)
     files = [save_ls(init, out_dir), save_ls(main, out_dir, init=init)]
     run = simulate(main)
+
+    # the achieved humerus, seen by a tracker calibrated to the robot base
+    rng = np.random.default_rng(seed)
+    observed = tracker_view(run.times, run.q, r.T_EE_H, rng)
+    write_trajectory(observed, out_dir / "achieved_tracker.parquet")
+    vdir = out_dir / "verification"
+    result = verify(traj, observed)
+    result = dataclasses.replace(result, desired=str(trial_path),
+                                 achieved=str(out_dir / "achieved_tracker.parquet"))
+    vdoc = write_verification(result, vdir)
+    kdoc = write_kinetics(result, traj.humerus_length or 0.30, vdir)
+    report_dir = trial_report(vdir, out_dir / "report")
     return {
         "trial": "CMU 14_14 jumping jacks, right humerus, 0-3.8 s",
         "frames": len(traj), "rate_hz": round(traj.rate, 3),
@@ -68,6 +107,18 @@ def run_demo(out_dir: Path, n_toolframes: int = 36) -> dict:
                                                ["path_distal_max_mm"], 3),
                     "programmed_s": round(run.programmed_duration_s, 3),
                     "predicted_s": round(run.achieved_duration_s, 3)},
+        "verification": {"offset_ms": round(vdoc["alignment"]["offset_s"] * 1e3, 2),
+                         "rate": round(vdoc["alignment"]["rate"], 5),
+                         "yaw_deg": round(vdoc["alignment"]["yaw_deg"], 3),
+                         "nmae_percent": {v: m["magnitude_of_difference"]
+                                          for v, m in vdoc["nmae_percent"].items()},
+                         "pass": vdoc["pass"]},
+        "kinetics": {name: {"desired_peak": round(kdoc["peaks"][name]["desired"], 2),
+                            "nmae_percent": kdoc["errors"][name]["nmae_percent"],
+                            "error_at_peak_percent": kdoc["errors"][name]
+                            ["error_at_peak_percent"]}
+                     for name in ("axial_force", "bending_moment", "torsional_moment")},
+        "report": str(report_dir),
         "outputs": [str(out_dir / name) for name in report["outputs"]] + [str(f) for f in files],
     }
 
@@ -90,6 +141,17 @@ def _demo(args: argparse.Namespace) -> int:
     print(f"  program {pr['name']}: {pr['points']} waypoints, {pr['segment_ms_mean']} ms mean "
           f"segment, interpolated-path error up to {pr['path_error_max_mm']} mm (distal)")
     print(f"  controller model: programmed {pr['programmed_s']} s, predicted {pr['predicted_s']} s")
+    v = summary["verification"]
+    print(f"  verification vs a tracker-like view: offset {v['offset_ms']} ms, clock rate "
+          f"{v['rate']}, yaw {v['yaw_deg']} deg")
+    print(f"    {'variable':22s} {'nMAE %':>8s}  pass")
+    for var, val in v["nmae_percent"].items():
+        print(f"    {var:22s} {val:8.2f}  {'yes' if v['pass'][var] else 'NO'}")
+    print(f"    {'interface load':22s} {'peak':>8s} {'nMAE %':>8s} {'at peak %':>10s}")
+    for name, k in summary["kinetics"].items():
+        print(f"    {name.replace('_', ' '):22s} {k['desired_peak']:8.1f} "
+              f"{k['nmae_percent']:8.2f} {k['error_at_peak_percent']:10.2f}")
+    print(f"  report: {summary['report']}")
     print("  outputs: " + ", ".join(summary["outputs"]))
     return 0
 
