@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 import platform
 import time
 from collections.abc import Callable
 from typing import Any
+
+from humrep_lab.fileio import json_safe
 
 
 def best_time(fn: Callable[[], Any], repeat: int = 7) -> tuple[float, Any]:
@@ -22,19 +23,9 @@ def best_time(fn: Callable[[], Any], repeat: int = 7) -> tuple[float, Any]:
     return best, result
 
 
-def _finite(value: Any) -> Any:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_finite(v) for v in value]
-    return value
-
-
 def emit(name: str, size: int, seconds: float, **quality: Any) -> None:
     """Print one benchmark case as a JSON line (NaN/inf become null: strict JSON)."""
-    print(json.dumps(_finite({"name": name, "size": size, "seconds": round(seconds, 6),
+    print(json.dumps(json_safe({"name": name, "size": size, "seconds": round(seconds, 6),
                               **quality}), allow_nan=False), flush=True)
 
 

@@ -7,12 +7,16 @@ file untouched.
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import secrets
 import stat
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
+
+import numpy as np
 
 
 def _create_temp(path: Path, suffix: str) -> tuple[int, str]:
@@ -76,3 +80,32 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def json_safe(value: Any) -> Any:
+    """A strict-JSON copy of ``value``: NaN/inf → ``None`` (null), numpy scalars and arrays →
+    Python numbers and lists, paths → strings; dict keys become strings.
+
+    >>> json_safe({"a": float("nan"), "b": np.float64(1.5), "c": (np.int64(2), float("inf"))})
+    {'a': None, 'b': 1.5, 'c': [2, None]}
+    """
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    """Write ``json_safe(data)`` as indented strict JSON, atomically."""
+    with atomic_write(path, encoding="utf-8") as f:
+        json.dump(json_safe(data), f, indent=2, allow_nan=False)
+        f.write("\n")

@@ -44,6 +44,7 @@ from humrep_lab.geometry.so3 import (
     rot_z,
     skew,
     vee,
+    wrap_angle,
 )
 
 __all__ = [
@@ -69,4 +70,5 @@ __all__ = [
     "skew",
     "translation",
     "vee",
+    "wrap_angle",
 ]

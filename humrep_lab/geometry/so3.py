@@ -15,6 +15,16 @@ Array = NDArray[np.float64]
 _SMALL = 1e-8   # below this angle (rad) the series expansions are exact to double precision
 
 
+def wrap_angle(x: ArrayLike) -> Array:
+    """Angles (rad) wrapped into (-π, π].
+
+    >>> wrap_angle([np.pi, -np.pi, 3 * np.pi / 2]).round(6).tolist()
+    [3.141593, 3.141593, -1.570796]
+    """
+    x = np.asarray(x, dtype=float)
+    return x - 2.0 * np.pi * np.ceil((x - np.pi) / (2.0 * np.pi))
+
+
 def check_rotations(R: ArrayLike, name: str = "R") -> Array:
     """Return ``R`` as a float array shaped (..., 3, 3) or raise ``ValueError`` naming it."""
     arr = np.asarray(R, dtype=float)

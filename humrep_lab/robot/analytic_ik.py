@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from humrep_lab.geometry import check_poses, inv
+from humrep_lab.geometry import check_poses, inv, wrap_angle
 from humrep_lab.robot.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -70,11 +70,6 @@ class IKSolutions:
     def branch_of(slot: ArrayLike) -> NDArray[np.int_]:
         """Branch index (0-7) of slot indices."""
         return np.asarray(slot) // N_TURNS
-
-
-def _wrap(x: Array) -> Array:
-    """Angles wrapped into (-π, π]."""
-    return x - 2.0 * np.pi * np.ceil((x - np.pi) / (2.0 * np.pi))
 
 
 def _acos(x: Array) -> Array:
@@ -164,9 +159,9 @@ def _principal_solutions(model: RobotModel, T_base_tool0: ArrayLike,
     T = check_poses(T_base_tool0, "T_base_tool0").reshape(-1, 4, 4)
     T_root_tool = inv(model.chain.T_base_root) @ T
     th, singular = _opw_branches(model, T_root_tool, tol or SingularityTolerances())
-    q = [_wrap((th[k] + off) * sgn) for k, (off, sgn) in
+    q = [wrap_angle((th[k] + off) * sgn) for k, (off, sgn) in
          enumerate(zip(model.opw.offsets, model.opw.signs, strict=True))]
-    q[2] = q[1] + _wrap(q[2] - q[1])                                # FANUC J3 in (-π, π]
+    q[2] = q[1] + wrap_angle(q[2] - q[1])                                # FANUC J3 in (-π, π]
     unreachable = np.broadcast_to(np.isnan(sum(q)), singular.shape)
     return q, singular, unreachable
 

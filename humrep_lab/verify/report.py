@@ -44,7 +44,7 @@ import pandas as pd
 
 from humrep_lab import __version__
 from humrep_lab.errors import InputFormatError
-from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.fileio import atomic_path, atomic_write, json_safe, write_json
 from humrep_lab.motion.activities import Activity, parse_activity
 
 VARIABLES: tuple[str, ...] = (
@@ -344,26 +344,6 @@ def _is_trial_report(directory: Path) -> bool:
 
 
 # -- output helpers -----------------------------------------------------------------------------
-def _clean(value: Any) -> Any:
-    """JSON-safe copy: NaN/inf → null, numpy scalars → Python."""
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-def _write_json(path: Path, data: Any) -> None:
-    with atomic_write(path, encoding="utf-8") as f:
-        json.dump(_clean(data), f, indent=2, allow_nan=False)
-        f.write("\n")
-
 
 def _write_text(path: Path, text: str) -> None:
     with atomic_write(path, encoding="utf-8") as f:
@@ -610,7 +590,7 @@ def _alignment_html(alignment: Any) -> str:
     for key, val in alignment.items():
         if key not in labels and key != "translation_m":
             rows.append(f"<tr><td class=\"name\">{html.escape(str(key))}</td>"
-                        f"<td>{html.escape(json.dumps(_clean(val)))}</td><td></td></tr>")
+                        f"<td>{html.escape(json.dumps(json_safe(val)))}</td><td></td></tr>")
     return ("<table><tr><th class=\"name\">alignment</th><th>value</th><th class=\"name\">unit"
             "</th></tr>\n" + "\n".join(rows) + "</table>\n")
 
@@ -690,7 +670,7 @@ def trial_report(verification_dir: str | Path, out_dir: str | Path | None = None
     if kp is not None:
         figures.append((kp, "kinetics: axial force, bending and torsional moment"))
     summary = _trial_summary(trial, [p.name for p, _ in figures])
-    _write_json(out / "summary.json", summary)
+    write_json(out / "summary.json", summary)
     _copy(trial.directory / VERIFICATION_FILE, out / VERIFICATION_FILE)
     if trial.kinetics_info is not None:
         _copy(trial.directory / KINETICS_JSON, out / KINETICS_JSON)
@@ -721,7 +701,7 @@ def trial_report(verification_dir: str | Path, out_dir: str | Path | None = None
     body += [_figure_html(p, cap) for p, cap in figures] or [
         "<p class=\"note\">no signals to plot</p>\n"]
     body.append("<h2>Settings</h2>\n<pre>" + html.escape(json.dumps(
-        _clean(v.get("settings", {})), indent=2, sort_keys=True)) + "</pre>\n")
+        json_safe(v.get("settings", {})), indent=2, sort_keys=True)) + "</pre>\n")
     body.append("<p class=\"meta\">machine-readable: summary.json, verification.json"
                 + (", kinetics.json" if trial.kinetics_info is not None else "") + "</p>\n")
     index = out / "index.html"
@@ -1067,7 +1047,7 @@ def library_report(dirs: Sequence[str | Path], out_dir: str | Path, *,
         except ValueError:      # another drive on Windows
             links[key] = page.as_posix()
     counts = {a: sum(tr.activity == a for tr in trials) for a in _activities(df)}
-    _write_json(out / "summary.json", {
+    write_json(out / "summary.json", {
         "report": "library",
         "trials": [{"trial": tr.name, "activity": tr.activity,
                     "verification_dir": str(tr.directory), "pass": tr.passed,

@@ -9,15 +9,13 @@ clock after the time alignment. Written as ``kinetics.parquet`` and ``kinetics.j
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from humrep_lab import __version__
-from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.fileio import atomic_path, json_safe, write_json
 from humrep_lab.motion.activities import parse_activity
 from humrep_lab.verify.kinetics import (
     ELBOW_FLEXION_DEG,
@@ -30,16 +28,6 @@ from humrep_lab.verify.verification import VerificationResult
 
 COLUMNS = {"axial_force": "axial_force_N", "bending_moment": "bending_moment_Nm",
            "torsional_moment": "torsional_moment_Nm"}
-
-
-def _clean(value: Any) -> Any:
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    return value
 
 
 def verification_loads(result: VerificationResult, humerus_length: float
@@ -80,7 +68,5 @@ def write_kinetics(result: VerificationResult, humerus_length: float, out_dir: s
                    for name, e in errors.items()},
         "humrep_lab_version": __version__,
     }
-    doc = _clean(doc)
-    with atomic_write(out / "kinetics.json") as f:
-        json.dump(doc, f, indent=2, allow_nan=False)
-    return doc
+    write_json(out / "kinetics.json", doc)
+    return json_safe(doc)

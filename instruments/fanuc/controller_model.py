@@ -63,7 +63,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab.errors import HumrepError
-from humrep_lab.geometry import exp_so3, inv, log_so3, make_pose
+from humrep_lab.geometry import exp_so3, inv, log_so3, make_pose, wrap_angle
 from humrep_lab.robot.analytic_ik import ik, ik_branches
 from humrep_lab.robot.conventions import fanuc_to_urdf, urdf_to_fanuc
 from humrep_lab.robot.kinematics import fk, jacobian
@@ -274,10 +274,6 @@ def _progress(t_rel: Array, T: float, tau: float) -> tuple[Array, Array]:
 # Targets and programmed times
 
 
-def _wrap(x: Array) -> Array:
-    return (x + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def _where(m: Motion, k: int) -> str:
     return f"segment {k + 1}" + (f" (/MN line {m.line})" if m.line else "")
 
@@ -322,7 +318,7 @@ def _line_samples(model: RobotModel, T0: Array, T1: Array, s: Array, q_start: Ar
     R = exp_so3(ss[:, None] * omega) @ T0[:3, :3]
     T = make_pose(R, T0[:3, 3] + ss[:, None] * dp)
     br = ik_branches(model, T @ inv(tcp))
-    d0 = np.max(np.abs(_wrap(br.q[0] - q_start)), axis=1)         # (8,) branch distance at s=0
+    d0 = np.max(np.abs(wrap_angle(br.q[0] - q_start)), axis=1)         # (8,) branch distance at s=0
     d0 = np.where(np.isnan(d0), np.inf, d0)
     b = int(np.argmin(d0))
     if not np.isfinite(d0[b]):
