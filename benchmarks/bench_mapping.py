@@ -9,7 +9,8 @@ horizontal velocity (accelerations unchanged). Cases per trial, one JSON line ea
 - ``ours_36_toolframes``: the paper's 36 virtual tool frames (default fixture), total seconds.
 - ``ours_single`` and ``reference_df``: the same single tool frame (humerus on the flange axis,
   head 0.25 m out; the baseline's benchmark frame) and the same start-pose workspace box,
-  with ``speedup`` = reference seconds / ours.
+  with ``speedup`` = reference seconds / ours; ``reference_df_as_written``: the same solve
+  with the reference's cost structure (three derivations per evaluation).
 - ``library_all_cores``: every trial × 36 tool frames through ``map_library`` on all cores.
 """
 
@@ -88,6 +89,14 @@ def main() -> None:
              max_pos_err_mm=round(ref.max_pos_err_mm, 5),
              max_rot_err_deg=round(ref.max_rot_err_deg, 6), evaluations=ref.n_evals,
              speedup=round(ref.seconds / ours.seconds, 1))
+        # the same with the reference's own cost structure: computeDerived three times per
+        # fitness evaluation (objective, equalities, inequalities; seed_pipeline.md §4.5)
+        ref3 = solve_reference_df(traj.T_lab_humerus, float(np.median(np.diff(traj.times))),
+                                  T_EE_SINGLE, workspace=(np.array(BOX.lower),
+                                                          np.array(BOX.upper)),
+                                  derivations_per_evaluation=3)
+        emit(f"reference_df_as_written/{name}", n, ref3.seconds, evaluations=ref3.n_evals,
+             derivations=ref3.n_derivations, speedup=round(ref3.seconds / ours.seconds, 1))
 
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "trials"

@@ -237,6 +237,7 @@ class _Problem:
         self.tol_eq = np.array([rot_tol, rot_tol, tol])
         self.tol_ineq = np.full(self.m_ineq, tol)
         self.n_derivations = 0
+        self.derivations_per_evaluation = 1
         self._key: bytes | None = None
         self._val: tuple[Array, float, Array, Array] | None = None
 
@@ -263,6 +264,8 @@ class _Problem:
         key = x.tobytes()
         if key == self._key and self._val is not None:
             return self._val
+        for _ in range(self.derivations_per_evaluation - 1):   # the reference's own cost
+            self.derive(np.array(x, dtype=float))
         q, X = self.derive(np.array(x, dtype=float))
         dq = np.abs(np.diff(q, axis=0)) / self.dt                 # forward differences
         obj = float(self.cost(dq / self.vlim).sum())
@@ -335,7 +338,7 @@ def solve_reference_df(T_lab_humerus: ArrayLike, dt: float, T_EE_H: ArrayLike,
                        xtol_rel: float = 1e-3, tol: float = 1e-3, rot_tol: float = 1e-3,
                        workspace: tuple[ArrayLike, ArrayLike] | None = None,
                        axis_tol: float = 1e-2, backend: Backend = "pinocchio",
-                       keep_pagmo_champion: bool = True,
+                       keep_pagmo_champion: bool = True, derivations_per_evaluation: int = 1,
                        model: RobotModel | None = None) -> ReferenceResult:
     """Map a humerus trajectory to URDF joints the way the study's DF (COBYLA) program did.
 
@@ -366,6 +369,7 @@ def solve_reference_df(T_lab_humerus: ArrayLike, dt: float, T_EE_H: ArrayLike,
         raise ValueError(f"backend: expected 'pinocchio' or 'numpy', got {backend!r}")
 
     prob = _Problem(model, F, dt, T_EE_H, workspace, tol, rot_tol, backend)
+    prob.derivations_per_evaluation = max(1, int(derivations_per_evaluation))
 
     # pagmo: push_back every seed with its fitness, start NLopt from the best one
     keys = [prob.rank_key(s) for s in seeds]
