@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from humrep_lab.errors import InputFormatError
 from humrep_lab.motion.trajectory import Trajectory
 
 
@@ -124,6 +125,9 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    if args.toolframes <= 0 or args.toolframes % 3:
+        raise InputFormatError(f"{args.toolframes}", field="--toolframes",
+                               expected="a positive multiple of 3 (3 clamp positions)")
     summary = run_demo(Path(args.out), args.toolframes)
     if args.json:
         print(json.dumps(summary))

@@ -1,0 +1,31 @@
+"""``humrep demo``: the whole offline chain on the bundled trial, and its argument check."""
+
+from __future__ import annotations
+
+import json
+
+from humrep_lab.cli import main
+
+
+def test_demo_runs_the_chain_and_writes_every_stage(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--toolframes", "6", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["toolframes"] == 6 and summary["feasible_toolframes"] >= 1
+    assert summary["max_pos_err_mm"] < 1e-6                      # exact IK tracking
+    assert summary["program"]["points"] > 2
+    assert summary["program"]["predicted_s"] >= summary["program"]["programmed_s"] - 0.05
+    assert set(summary["verification"]["nmae_percent"]) == {
+        "position", "orientation", "linear_velocity", "angular_velocity",
+        "linear_acceleration", "angular_acceleration"}
+    assert summary["kinetics"]["axial_force"]["desired_peak"] > 1.8 * 9.81   # > the arm's weight
+    for name in ("cmu_14_14_JJ.mapping.json", "CMU14_14_JJ.LS", "CMU14_14_JJ_INIT.LS",
+                 "verification/verification.json", "verification/kinetics.json",
+                 "report/index.html"):
+        assert (out / name).is_file(), name
+
+
+def test_demo_refuses_a_tool_frame_count_that_is_not_a_multiple_of_three(capsys):
+    assert main(["demo", "--toolframes", "5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "multiple of 3" in err
