@@ -111,10 +111,12 @@ def _map(args: argparse.Namespace) -> int:
 def _library(args: argparse.Namespace) -> int:
     from humrep_lab.mapping.library import map_library
 
-    summary = map_library(Path(args.trials), Path(args.out), n_toolframes=args.toolframes,
-                          jobs=args.jobs, side=args.side)
-    print(json.dumps(summary["summary"]))
-    return 0
+    report = map_library(Path(args.trials), Path(args.out), n_toolframes=args.toolframes,
+                         jobs=args.jobs, side=args.side)
+    s = report["summary"]
+    print(json.dumps(s))
+    # 0: every trial mapped and feasible with some tool frame; 1: otherwise (reports written)
+    return 0 if s["errors"] == 0 and s["feasible_trials"] == s["trials"] else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:

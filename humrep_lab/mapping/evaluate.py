@@ -38,7 +38,7 @@ class FlangeMotion:
                      centroid: ArrayLike | None = None) -> FlangeMotion:
         """From humerus poses in the lab and a tool frame: ``T_MC_EE = T_MC_H · inv(T_EE_H)``."""
         T_MC_H = np.asarray(T_MC_H, dtype=float)
-        c = (np.mean(T_MC_H[:, :3, 3], axis=0) if centroid is None
+        c = (np.nanmean(T_MC_H[:, :3, 3], axis=0) if centroid is None
              else np.asarray(centroid, dtype=float))
         T_MC_EE = T_MC_H @ inv(T_EE_H)
         T_c_EE = T_MC_EE.copy()

@@ -56,13 +56,26 @@ def unwrap_into_limits(paths: Array, limits: JointLimits) -> Array:
     """
     j = paths.copy()
     j[..., 2] -= j[..., 1]
-    j = np.unwrap(j, axis=-3)
-    # 0 first: a path with unreachable (NaN) frames has no margin at any shift (all -inf),
-    # and argmax then keeps its reachable frames at turn 0 instead of a turn below
+    gaps = np.isnan(j)
+    if gaps.any():
+        # Bridge unreachable (NaN) frames with the nearest reachable value so that one gap
+        # does not turn the rest of the path into NaN, unwrap, then put the gaps back.
+        m = j.shape[-3]
+        frame = np.arange(m).reshape((m,) + (1,) * 2)
+        last = np.maximum.accumulate(np.where(gaps, -1, frame), axis=-3)
+        nxt = np.flip(np.minimum.accumulate(np.flip(np.where(gaps, m, frame), axis=-3),
+                                            axis=-3), axis=-3)
+        src = np.where(last >= 0, last, np.minimum(nxt, m - 1))
+        j = np.unwrap(np.take_along_axis(j, src, axis=-3), axis=-3)
+        j[gaps] = np.nan
+    else:
+        j = np.unwrap(j, axis=-3)
+    # 0 first: a path with no reachable frame has no margin at any shift (all -inf), and
+    # argmax then keeps it at turn 0
     shifts = 2.0 * np.pi * np.array([0.0, -1.0, 1.0])
     lo, hi = limits.lower, limits.upper
-    jmin = np.min(j, axis=-3)                   # NaN (unreachable frame) propagates
-    jmax = np.max(j, axis=-3)
+    jmin = np.min(np.where(gaps, np.inf, j), axis=-3)     # over the reachable frames
+    jmax = np.max(np.where(gaps, -np.inf, j), axis=-3)
     margins = np.minimum(jmin[..., None] + shifts - lo[:, None],
                          hi[:, None] - (jmax[..., None] + shifts))   # (..., K, 6, 3)
     margins = np.where(np.isnan(margins), -np.inf, margins)

@@ -124,7 +124,7 @@ def test_find_trials(library):
 
 def test_library_outputs_are_consistent(library_run):
     code, out = library_run
-    assert code == 0
+    assert code == 1            # a broken and an unreachable trial: reports written, exit 1
     report = json.loads((out / "library.json").read_text(),
                         parse_constant=lambda c: pytest.fail(f"non-JSON {c}"))
     s = report["summary"]
@@ -189,7 +189,7 @@ def test_library_prints_the_summary(library, capsys, tmp_path):
     code = main(["library", "map", str(only), "--out", str(tmp_path / "out"),
                  "--toolframes", "3", "--jobs", "1"])
     out, err = capsys.readouterr()
-    assert code == 0
+    assert code == 1            # one trial could not be read
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary["trials"] == 2 and summary["errors"] == 1 and summary["mapped"] == 1
     assert "error" in err and "x.csv" in err
@@ -215,3 +215,14 @@ def test_rerun_with_the_output_inside_the_trials_folder(library, tmp_path):
         report = map_library(only, only / "out", n_toolframes=3, jobs=1)
         assert report["summary"]["trials"] == 1 and report["summary"]["errors"] == 0
     assert [p.name for p in find_trials(only)] == ["a.csv"]
+
+
+def test_library_exits_0_when_every_trial_is_feasible(library, capsys, tmp_path):
+    trials, _ = library
+    only = tmp_path / "good"
+    only.mkdir()
+    (only / "a.csv").write_bytes((trials / "a_reach.csv").read_bytes())
+    code = main(["library", "map", str(only), "--out", str(tmp_path / "out"),
+                 "--toolframes", "3", "--jobs", "1"])
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code == 0 and summary["feasible_trials"] == summary["trials"] == 1
