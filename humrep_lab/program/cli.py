@@ -75,7 +75,8 @@ def _program(args: argparse.Namespace) -> int:
     name, times, q, T_EE_H, length, report = _mapping_source(source, args)
     settings = ProgramSettings(keep=args.keep, uniform=args.uniform, cnt=args.cnt,
                                timing=args.timing, move=args.move,
-                               speed_multiplier=args.multiplier, utool=args.utool,
+                               speed_multiplier=args.multiplier,
+                               speed_unit=args.speed_unit, utool=args.utool,
                                uframe=args.uframe, itp_quantize=not args.no_itp,
                                min_segment_s=args.min_segment_ms / 1000.0)
     prog_name = args.name or program_name(name)
@@ -219,6 +220,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--move", choices=("J", "L"), default="J")
     p.add_argument("--multiplier", type=float, default=1.0,
                    help="speed multiplier for --timing speed (the reference's)")
+    p.add_argument("--speed-unit", choices=("deg/sec", "mm/sec"), default="deg/sec",
+                   help="unit of --timing speed (the reference's two program writers)")
     p.add_argument("--utool", type=int, default=1)
     p.add_argument("--uframe", type=int, default=0)
     p.add_argument("--name", default=None, help="program name (default: from the trial)")

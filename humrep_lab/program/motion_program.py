@@ -11,10 +11,11 @@ Timing modes:
 
 - ``"sec"`` (default): every segment carries its duration, ``J P[k] 0.024sec CNT100``; the
   controller needs no speed multiplier.
-- ``"speed"``: the reference's ``L`` moves with an orientation speed
-  ``max(round(multiplier · Δangle / Δt), 1) deg/sec`` (Δangle: humerus rotation between
-  waypoints), for compatibility with the study's programs; the multiplier was tuned on the
-  robot because the controller treats a programmed speed as a maximum.
+- ``"speed"``: the reference's ``L`` moves with a speed computed from each segment's size,
+  ``max(round(multiplier · Δ / Δt), 1)``: in ``deg/sec`` with Δ the humerus rotation between
+  waypoints (``writeTPProgram.m``) or in ``mm/sec`` with Δ the humerus-origin travel
+  (``writeTPProgramLinear.m``), for compatibility with the study's programs; the multiplier
+  was tuned on the robot because the controller treats a programmed speed as a maximum.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ class ProgramSettings:
     timing: Timing = "sec"
     move: Literal["J", "L"] = "J"      # motion type for "sec" timing ("speed" uses L)
     speed_multiplier: float = 1.0      # "speed" timing only
+    speed_unit: Literal["deg/sec", "mm/sec"] = "deg/sec"   # "speed" timing only
     utool: int = 1
     uframe: int = 0
     itp_quantize: bool = True          # segment durations in whole ITP periods
@@ -73,6 +75,9 @@ class ProgramSettings:
             raise HumrepError(f"timing: expected 'sec' or 'speed', got {self.timing!r}")
         if self.move not in ("J", "L"):
             raise HumrepError(f"move: expected 'J' or 'L', got {self.move!r}")
+        if self.speed_unit not in ("deg/sec", "mm/sec"):
+            raise HumrepError(f"speed_unit: expected 'deg/sec' or 'mm/sec', got "
+                              f"{self.speed_unit!r}")
         if not self.speed_multiplier > 0:
             raise HumrepError(f"speed_multiplier: expected > 0, got {self.speed_multiplier}")
         if not 0.0 <= self.min_segment_s < 1.0:
@@ -89,8 +94,9 @@ class MotionProgram:
     """Timed waypoints of a mapped trajectory, ready to be written for the controller.
 
     ``q`` (K, 6) URDF rad at the kept frames ``indices`` (K,) of the mapped trajectory;
-    ``durations_s`` (K−1,) programmed segment times; ``speeds_deg_s`` (K−1,) for ``"speed"``
-    timing (else None); ``timing_error_s`` the largest waypoint time error from ITP rounding.
+    ``durations_s`` (K−1,) programmed segment times; ``speeds`` (K−1,) for ``"speed"`` timing
+    in ``settings.speed_unit`` (else None); ``timing_error_s`` the largest waypoint time error
+    from ITP rounding.
     """
 
     name: str
@@ -98,7 +104,7 @@ class MotionProgram:
     q: Array
     indices: NDArray[np.int_]
     durations_s: Array
-    speeds_deg_s: Array | None
+    speeds: Array | None
     timing_error_s: float
     subsample: SubsampleResult
     T_EE_H: Array
@@ -137,10 +143,13 @@ def build_program(times: Array, q: Array, T_EE_H: Array, humerus_length: float, 
         durations, timing_error = requested, 0.0
     speeds = None
     if s.timing == "speed":
-        R = T_R_H[idx, :3, :3]
-        dangle = np.degrees(np.linalg.norm(
-            log_so3(R[1:] @ np.swapaxes(R[:-1], 1, 2)), axis=1))
-        speeds = np.maximum(np.round(s.speed_multiplier * dangle / requested), 1.0)
+        if s.speed_unit == "deg/sec":
+            R = T_R_H[idx, :3, :3]
+            size = np.degrees(np.linalg.norm(
+                log_so3(R[1:] @ np.swapaxes(R[:-1], 1, 2)), axis=1))
+        else:
+            size = 1000.0 * np.linalg.norm(np.diff(T_R_H[idx, :3, 3], axis=0), axis=1)
+        speeds = np.maximum(np.round(s.speed_multiplier * size / requested), 1.0)
     if s.min_segment_s > 0:                 # errors of the waypoints actually programmed
         sub = dataclasses.replace(sub, indices=idx, keep_fraction=len(idx) / len(times),
                                   errors=SubsampleErrors(
@@ -148,7 +157,7 @@ def build_program(times: Array, q: Array, T_EE_H: Array, humerus_length: float, 
                                       path=path_errors(times, T_R_H, humerus_length, idx),
                                       indices=idx))
     return MotionProgram(name=name, times=times[idx], q=q[idx], indices=idx,
-                         durations_s=durations, speeds_deg_s=speeds,
+                         durations_s=durations, speeds=speeds,
                          timing_error_s=float(timing_error), subsample=sub,
                          T_EE_H=np.asarray(T_EE_H, dtype=float),
                          humerus_length=float(humerus_length), settings=s)
@@ -199,8 +208,8 @@ def to_tp(mp: MotionProgram) -> tuple[TPProgram, TPProgram]:
         if s.timing == "sec":
             body.append(Motion(s.move, k + 1, round(float(mp.durations_s[k - 1]), 6), "sec", cnt))
         else:
-            assert mp.speeds_deg_s is not None
-            body.append(Motion("L", k + 1, float(mp.speeds_deg_s[k - 1]), "deg/sec", cnt))
+            assert mp.speeds is not None
+            body.append(Motion("L", k + 1, float(mp.speeds[k - 1]), s.speed_unit, cnt))
     main = TPProgram(name=mp.name, comment="humerus replay", body=tuple(body),
                      positions=positions)
     return main, init

@@ -192,3 +192,18 @@ def test_min_segment_drops_close_waypoints_and_keeps_the_ends():
     np.testing.assert_array_equal(mp.subsample.indices, mp.indices)   # errors of what is kept
     with pytest.raises(HumrepError, match="min_segment_s"):
         ProgramSettings(min_segment_s=-0.01)
+
+
+def test_speed_timing_in_mm_per_second_like_the_linear_writer():
+    t, q = mapped(200)
+    mp = build_program(t, q, T_EE_H, 0.3, "LIN_PROG",
+                       ProgramSettings(timing="speed", speed_unit="mm/sec"))
+    main_p, _ = to_tp(mp)
+    motions = main_p.motions()[1:]
+    assert all(m.kind == "L" and m.unit == "mm/sec" for m in motions)
+    p = fk(MODEL, mp.q, T_EE_H)[:, :3, 3]
+    expected = np.maximum(np.round(1000 * np.linalg.norm(np.diff(p, axis=0), axis=1)
+                                   / np.diff(mp.times)), 1.0)
+    np.testing.assert_allclose([m.speed for m in motions], expected, atol=0)
+    with pytest.raises(HumrepError, match="speed_unit"):
+        ProgramSettings(speed_unit="in/sec")  # type: ignore[arg-type]
