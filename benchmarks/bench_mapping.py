@@ -67,7 +67,7 @@ def main() -> None:
     trials = {name: load(*spec) for name, spec in TRIALS.items()}
     for name, traj in trials.items():
         n = len(traj)
-        vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length or 0.30))
+        vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default))
         sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels)
         best = sweep.chosen
         emit(f"ours_36_toolframes/{name}", n, sum(r.seconds for r in sweep.results),

@@ -33,7 +33,7 @@ from instruments.fanuc.controller_model import simulate
 def main() -> None:
     for name, spec in TRIALS.items():
         traj = load(*spec)
-        length = traj.humerus_length or 0.30
+        length = traj.humerus_length_or_default
         vt = virtual_toolframes(Fixture(humerus_length=length))
         r = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels).chosen
         for method, settings in (("nonuniform", ProgramSettings()),

@@ -120,7 +120,7 @@ def real() -> None:
             emit(f"real/{name}", 0, float("nan"), skipped=True, reason=f"{path} not found")
             continue
         traj = load(path, seconds)
-        L = float(traj.humerus_length or 0.30)
+        L = traj.humerus_length_or_default
         T = traj.T_lab_humerus
         t = traj.times
         sec, non = best_time(lambda t=t, T=T, L=L: subsample(t, T, L), repeat=3)

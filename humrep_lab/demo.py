@@ -68,14 +68,14 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
     write_trajectory(traj, trial_path, metadata={"humrep_provenance": json.dumps(provenance)})
     t_motion = time.perf_counter() - t0
 
-    vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length or 0.30,
+    vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default,
                                     n_rotations=n_toolframes // 3))
     sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels)
     report = write_outputs(sweep, trial_path, out_dir, humerus_length=traj.humerus_length)
     t_map = time.perf_counter() - t0 - t_motion
 
     r = sweep.chosen
-    mp = build_program(r.times, r.q, r.T_EE_H, traj.humerus_length or 0.30, "CMU14_14_JJ")
+    mp = build_program(r.times, r.q, r.T_EE_H, traj.humerus_length_or_default, "CMU14_14_JJ")
     main, init = to_tp(mp)
     files = [save_ls(init, out_dir), save_ls(main, out_dir, init=init)]
     run = simulate(main)
@@ -89,7 +89,7 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
     result = dataclasses.replace(result, desired=str(trial_path),
                                  achieved=str(out_dir / "achieved_tracker.parquet"))
     vdoc = write_verification(result, vdir)
-    kdoc = write_kinetics(result, traj.humerus_length or 0.30, vdir)
+    kdoc = write_kinetics(result, traj.humerus_length_or_default, vdir)
     report_dir = trial_report(vdir, out_dir / "report")
     return {
         "trial": "CMU 14_14 jumping jacks, right humerus, 0-3.8 s",

@@ -12,22 +12,10 @@ import numpy as np
 from humrep_lab.cliargs import number
 from humrep_lab.errors import HumrepError, InputFormatError
 
-
-def _check_trial(traj, path: Path) -> None:
-    if len(traj) < 3:
-        raise InputFormatError(f"{len(traj)} frame(s)", path=path,
-                               expected="at least 3 frames to map")
-    bad = ~np.isfinite(traj.T_lab_humerus).all(axis=(1, 2))
-    if bad.any():
-        first = np.flatnonzero(bad)[:5].tolist()
-        raise InputFormatError(f"{int(bad.sum())} humerus pose(s) are NaN/inf (frames {first})",
-                               path=path, expected="finite poses: fill or window out gaps first")
-
-
 _tolerance = number(float, minimum=0, what="a tolerance >= 0")
 
 
-def _toolframes(args: argparse.Namespace, humerus_length: float | None
+def _toolframes(args: argparse.Namespace, humerus_length: float
                 ) -> tuple[np.ndarray, tuple[str, ...]]:
     from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
     from humrep_lab.motion.formats.seed import read_tool_frames
@@ -42,7 +30,7 @@ def _toolframes(args: argparse.Namespace, humerus_length: float | None
         if n % 3:
             raise InputFormatError(f"{n}", field="--toolframes",
                                    expected="a multiple of 3 (3 clamp positions × rotations)")
-        vt = virtual_toolframes(Fixture(humerus_length=humerus_length or 0.30,
+        vt = virtual_toolframes(Fixture(humerus_length=humerus_length,
                                         n_rotations=n // 3))
         frames.append(vt.T_EE_H)
         labels += [f"virtual: {lab}" for lab in vt.labels]
@@ -66,13 +54,13 @@ def _progress(label: str):
 def _map(args: argparse.Namespace) -> int:
     from humrep_lab.mapping.optimize import apply_tolerance
     from humrep_lab.mapping.report import read_warm_start, write_outputs
-    from humrep_lab.mapping.sweep import SweepResult, map_toolframes
+    from humrep_lab.mapping.sweep import SweepResult, check_trial, map_toolframes
     from humrep_lab.motion.io import read_trajectory
 
     path = Path(args.trial)
     traj = read_trajectory(path, side=args.side)
-    _check_trial(traj, path)
-    T_EE_H, labels = _toolframes(args, traj.humerus_length)
+    check_trial(traj, path)
+    T_EE_H, labels = _toolframes(args, traj.humerus_length_or_default)
     warm = read_warm_start(args.warm_start) if args.warm_start else None
     sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels, warm_start=warm,
                            progress=_progress("mapping"))

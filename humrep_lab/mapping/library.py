@@ -45,17 +45,16 @@ def find_trials(folder: Path) -> list[Path]:
 
 def _map_one(path: str, out_dir: str, n_toolframes: int, side: str | None) -> dict:
     """Worker: map one trial against the tool frames; never raises for bad input."""
-    from humrep_lab.mapping.cli import _check_trial
     from humrep_lab.mapping.report import write_outputs
-    from humrep_lab.mapping.sweep import map_toolframes
+    from humrep_lab.mapping.sweep import check_trial, map_toolframes
     from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
     from humrep_lab.motion.io import read_trajectory
 
     p = Path(path)
     try:
         traj = read_trajectory(p, side=side)  # type: ignore[arg-type]
-        _check_trial(traj, p)
-        vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length or 0.30,
+        check_trial(traj, p)
+        vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default,
                                         n_rotations=n_toolframes // 3))
         sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels)
         report = write_outputs(sweep, p, out_dir, humerus_length=traj.humerus_length)

@@ -8,11 +8,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
 
+from humrep_lab.errors import InputFormatError
 from humrep_lab.mapping.optimize import MappingResult, MappingSettings, map_trajectory
+from humrep_lab.motion.trajectory import Trajectory
 from humrep_lab.robot.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -33,6 +36,18 @@ class SweepResult:
     @property
     def feasible(self) -> NDArray[np.bool_]:
         return np.array([r.feasible for r in self.results])
+
+
+def check_trial(traj: Trajectory, path: str | Path) -> None:
+    """Refuse a trial that cannot be mapped: fewer than 3 frames or NaN/inf humerus poses."""
+    if len(traj) < 3:
+        raise InputFormatError(f"{len(traj)} frame(s)", path=path,
+                               expected="at least 3 frames to map")
+    bad = ~np.isfinite(traj.T_lab_humerus).all(axis=(1, 2))
+    if bad.any():
+        first = np.flatnonzero(bad)[:5].tolist()
+        raise InputFormatError(f"{int(bad.sum())} humerus pose(s) are NaN/inf (frames {first})",
+                               path=path, expected="finite poses: fill or window out gaps first")
 
 
 def choose(results: tuple[MappingResult, ...] | list[MappingResult]) -> int:

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from humrep_lab.geometry import check_poses, is_rigid, make_pose, rot_x, rot_y, rot_z
+from humrep_lab.motion.trajectory import DEFAULT_HUMERUS_LENGTH_M
 
 Array = NDArray[np.float64]
 
@@ -39,7 +40,7 @@ class Fixture:
     """
 
     T_EE_clamp: Array = field(default_factory=_default_clamp)
-    humerus_length: float = 0.30
+    humerus_length: float = DEFAULT_HUMERUS_LENGTH_M
     head_radius: float = 0.023
     head_outward: bool = True
     n_rotations: int = 12

@@ -25,6 +25,10 @@ from humrep_lab.geometry import check_poses
 Array = NDArray[np.float64]
 Side = Literal["right", "left"]
 
+DEFAULT_HUMERUS_LENGTH_M = 0.30
+"""Bone length (m) used where a trial does not record one (an adult humerus, GH centre to the
+epicondyle midpoint; the CMU/HDM05/pyomeca subjects here measure 0.25–0.33 m)."""
+
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
@@ -92,6 +96,11 @@ class Trajectory:
         if len(self.times) < 2:
             return float("nan")
         return float(1.0 / np.median(np.diff(self.times)))
+
+    @property
+    def humerus_length_or_default(self) -> float:
+        """``humerus_length`` if recorded, else :data:`DEFAULT_HUMERUS_LENGTH_M` (m)."""
+        return float(self.humerus_length or DEFAULT_HUMERUS_LENGTH_M)
 
     def replace(self, **changes: object) -> Trajectory:
         """A copy with the given fields changed (validated again)."""

@@ -13,6 +13,7 @@ import pandas as pd
 from humrep_lab import __version__
 from humrep_lab.errors import InputFormatError
 from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.motion.trajectory import DEFAULT_HUMERUS_LENGTH_M
 
 
 def _mapping_source(source: Path, args: argparse.Namespace):
@@ -232,7 +233,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="keep the recorded segment times instead of whole 8 ms ticks")
     p.add_argument("--rate", type=float, default=200.0, help="Hz, for a bare .joints.txt")
     p.add_argument("--toolframe", default=None, help="TF.csv, for a bare joints file")
-    p.add_argument("--humerus-length", type=float, default=0.30, help="m, if not recorded")
+    p.add_argument("--humerus-length", type=float, default=DEFAULT_HUMERUS_LENGTH_M,
+                   help="m, if not recorded")
     p.set_defaults(func=_program)
 
     s = sub.add_parser("simulate", help="predict the execution of a .LS program")

@@ -95,9 +95,6 @@ def settings_from_args(args: argparse.Namespace):
         pass_metric=args.pass_metric)
 
 
-DEFAULT_HUMERUS_LENGTH_M = 0.30   # kinetics when the trial does not record the bone length
-
-
 def run(args: argparse.Namespace) -> int:
     """Handler of ``humrep verify``; returns the exit code (0 all goals met, 1 a goal failed)."""
     import dataclasses
@@ -123,8 +120,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_kinetics:
         from humrep_lab.verify.verify_kinetics import write_kinetics
 
-        kin = write_kinetics(result, desired.humerus_length or DEFAULT_HUMERUS_LENGTH_M,
-                             args.out)
+        kin = write_kinetics(result, desired.humerus_length_or_default, args.out)
     ok = result.all_passed
     if args.json:
         print(json.dumps({"out": str(args.out), "frames": doc["frames"], "axes": doc["axes"],

@@ -313,7 +313,7 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
               min_overlap=s.min_overlap)
     G = np.eye(4)
     if fit:
-        length = s.length_scale_m or desired.humerus_length or 0.3
+        length = s.length_scale_m or desired.humerus_length_or_default
         ta = align_time(t_d, _invariant_channels(T_d), t_a, _invariant_channels(T_a),
                         groups=[[0], [1, 2, 3]], **kw)
         for _ in range(2):
