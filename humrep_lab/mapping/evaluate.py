@@ -18,7 +18,11 @@ from humrep_lab.geometry import inv, make_pose, rot_z
 from humrep_lab.mapping.cost import ExponentialCost
 from humrep_lab.mapping.paths import follow_branches, unwrap_into_limits
 from humrep_lab.robot.analytic_ik import ik_branches
-from humrep_lab.robot.limits import acceleration_utilisation, velocity_utilisation
+from humrep_lab.robot.limits import (
+    acceleration_utilisation,
+    position_margin,
+    velocity_utilisation,
+)
 from humrep_lab.robot.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -145,11 +149,7 @@ def evaluate(model: RobotModel, motion: FlangeMotion, x: ArrayLike,
         dt_mid = 0.5 * (motion.dt[1:] + motion.dt[:-1])
         qdd = np.diff(qd, axis=1) / dt_mid[None, :, None, None]
         acc = np.max(acceleration_utilisation(qdd, model.limits), axis=1)
-    lim = model.limits
-    j = q.copy()
-    j[..., 2] -= j[..., 1]
-    with np.errstate(invalid="ignore"):
-        pos_margin = np.minimum(np.min(j - lim.lower, axis=1), np.min(lim.upper - j, axis=1))
+    pos_margin = np.min(position_margin(q, model.limits), axis=1)
     reach = reach_margin(model, T).min(axis=1)                       # (P, 2)
     return Evaluation(q=q, utilisation=u, cost=c, peak=peak, position_margin=pos_margin,
                       reach_margin=reach[:, shoulder], singular_frames=singular_frames,

@@ -36,7 +36,11 @@ from humrep_lab.mapping.evaluate import (
 from humrep_lab.mapping.gradient import GradientProblem
 from humrep_lab.mapping.tolerance import shave_peaks
 from humrep_lab.robot.kinematics import fk
-from humrep_lab.robot.limits import acceleration_utilisation, velocity_utilisation
+from humrep_lab.robot.limits import (
+    acceleration_utilisation,
+    position_margin,
+    velocity_utilisation,
+)
 from humrep_lab.robot.model import RobotModel, m20ia
 
 Array = NDArray[np.float64]
@@ -385,10 +389,8 @@ def _with_joints(model: RobotModel, ev: Evaluation, q: Array, dt: Array,
     (N, 6): speeds, cost and margins recomputed; reach and singular counts kept."""
     qd = np.diff(q, axis=0) / dt[:, None]
     u = velocity_utilisation(qd, model.limits)
-    j = q.copy()
-    j[:, 2] -= j[:, 1]
     lim = model.limits
-    margin = np.minimum(np.min(j - lim.lower, axis=0), np.min(lim.upper - j, axis=0))
+    margin = np.min(position_margin(q, lim), axis=0)
     acc = None
     if lim.acceleration is not None and len(q) > 2:
         qdd = np.diff(qd, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]

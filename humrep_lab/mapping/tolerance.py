@@ -108,10 +108,8 @@ def shave_peaks(model: RobotModel, q: Array, times: Array, T_R_H: Array, T_EE_H:
         # variable bounds: trust region, limits in the controller's convention (on q here:
         # J3 bound approximated through θ3 with θ2 fixed at its current value)
         jc = q_cur @ C.T
-        lo = np.maximum(-radius, (lim.lower - jc)).copy()
-        hi = np.minimum(radius, (lim.upper - jc)).copy()
-        lo[:, 2] = np.maximum(-radius, lim.lower[2] - jc[:, 2])
-        hi[:, 2] = np.minimum(radius, lim.upper[2] - jc[:, 2])
+        lo = np.maximum(-radius, lim.lower - jc)
+        hi = np.minimum(radius, lim.upper - jc)
         lo[[0, -1]] = 0.0
         hi[[0, -1]] = 0.0
         bounds = [*zip(lo.ravel(), hi.ravel(), strict=True), (0.0, None)]
