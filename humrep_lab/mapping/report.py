@@ -7,13 +7,12 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from humrep_lab import __version__
-from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.fileio import atomic_write
 from humrep_lab.mapping.optimize import JOINTS, MappingResult, settings_dict
 from humrep_lab.mapping.sweep import SweepResult
-from humrep_lab.motion.formats.seed import write_joints
+from humrep_lab.motion.formats.seed import write_joint_table, write_joints
 from instruments.fanuc.units import to_xyzwpr
 
 SUFFIXES = (".smoothFrames.txt", "._V3D.c3d.txt", ".txt", ".csv", ".parquet", ".amc", ".c3d")
@@ -124,9 +123,7 @@ def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Pat
     wrote = []
     if r.feasible or write_joints_when_infeasible:
         write_joints(out / f"{name}.joints.txt", r.q)
-        frame = pd.DataFrame({"t": r.times, **{f"q{j + 1}": r.q[:, j] for j in range(6)}})
-        with atomic_path(out / f"{name}.joints.parquet") as tmp:
-            frame.to_parquet(tmp, index=False)
+        write_joint_table(out / f"{name}.joints.parquet", r.times, r.q)
         wrote = [f"{name}.joints.txt", f"{name}.joints.parquet"]
     report["outputs"] = [*wrote, f"{name}.mapping.json"]
     with atomic_write(out / f"{name}.mapping.json") as f:

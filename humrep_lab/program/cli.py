@@ -8,18 +8,17 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 from humrep_lab import __version__
 from humrep_lab.errors import InputFormatError
-from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.fileio import atomic_write
 from humrep_lab.motion.trajectory import DEFAULT_HUMERUS_LENGTH_M
 
 
 def _mapping_source(source: Path, args: argparse.Namespace):
     """(name, times, q, T_EE_H, humerus_length, mapping_json or None) from a mapping folder,
     a ``.joints.parquet`` or a ``.joints.txt`` (with --rate, --toolframe, --humerus-length)."""
-    from humrep_lab.motion.formats.seed import read_joints, read_tool_frames
+    from humrep_lab.motion.formats.seed import read_joint_table, read_joints, read_tool_frames
 
     report, jpath = None, source
     if source.is_dir():
@@ -36,13 +35,7 @@ def _mapping_source(source: Path, args: argparse.Namespace):
                                    expected="a feasible mapping (humrep map writes it)")
     name = jpath.name.split(".joints.")[0] if ".joints." in jpath.name else jpath.stem
     if jpath.name.endswith(".joints.parquet"):
-        try:
-            frame = pd.read_parquet(jpath)
-            times = frame["t"].to_numpy(float)
-            q = frame[[f"q{k}" for k in range(1, 7)]].to_numpy(float)
-        except (OSError, KeyError, ValueError) as exc:
-            raise InputFormatError(f"not a joint trajectory ({exc})", path=jpath,
-                                   expected="columns t, q1..q6") from None
+        times, q = read_joint_table(jpath)
     elif jpath.name.endswith(".txt"):
         if not jpath.exists():
             raise InputFormatError("no such file", path=jpath)
@@ -137,6 +130,7 @@ def _check(path: Path) -> int:
 
 def _simulate(args: argparse.Namespace) -> int:
     from humrep_lab.geometry import log_so3
+    from humrep_lab.motion.formats.seed import read_joint_table, write_joint_table
     from humrep_lab.robot import fk, m20ia
     from instruments.fanuc.controller_model import simulate
     from instruments.fanuc.ls import load_ls
@@ -144,10 +138,8 @@ def _simulate(args: argparse.Namespace) -> int:
     path = Path(args.program)
     program = load_ls(path)
     run = simulate(program)
-    frame = pd.DataFrame({"t": run.times, **{f"q{k + 1}": run.q[:, k] for k in range(6)},
-                          **{f"qd{k + 1}": run.qd[:, k] for k in range(6)}})
-    with atomic_path(args.out) as tmp:
-        frame.to_parquet(tmp, index=False)
+    write_joint_table(args.out, run.times, run.q,
+                      extra={f"qd{k + 1}": run.qd[:, k] for k in range(6)})
     peak = run.peak_velocity_utilisation()
     summary = {"program": program.name, "out": str(args.out),
                "programmed_duration_s": round(run.programmed_duration_s, 4),
@@ -162,9 +154,7 @@ def _simulate(args: argparse.Namespace) -> int:
         if src.is_dir():
             src = next(src.glob("*.joints.parquet"), src)
         if src.name.endswith(".joints.parquet") and src.exists():
-            mapped = pd.read_parquet(src)
-            t_m = mapped["t"].to_numpy(float)
-            q_m = mapped[[f"q{k}" for k in range(1, 7)]].to_numpy(float)
+            t_m, q_m = read_joint_table(src)
             T_EE_H = np.array(info["T_EE_H"], dtype=float)
             model = m20ia()
             # the replay starts when the robot leaves P[1] (the first line only settles there)

@@ -40,17 +40,17 @@ def _joint_table(path: Path):
     """(times, q) when ``path`` is a Parquet joint trajectory (``t, q1..q6``), else None."""
     if path.suffix.lower() != ".parquet":
         return None
-    import pandas as pd
     import pyarrow.parquet as pq
+
+    from humrep_lab.motion.formats.seed import JOINT_TABLE_COLUMNS, read_joint_table
 
     try:
         names = pq.read_schema(path).names
     except (OSError, ValueError) as exc:
         raise InputFormatError(f"cannot read Parquet ({exc})", path=path) from None
-    if not {"t", *(f"q{k}" for k in range(1, 7))} <= set(names):
+    if not set(JOINT_TABLE_COLUMNS) <= set(names):
         return None
-    frame = pd.read_parquet(path, columns=["t", *(f"q{k}" for k in range(1, 7))])
-    return frame["t"].to_numpy(float), frame[[f"q{k}" for k in range(1, 7)]].to_numpy(float)
+    return read_joint_table(path)
 
 
 def load_achieved(path: Path, mapping: Path | None, toolframe: Path | None):

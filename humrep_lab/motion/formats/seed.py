@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab.errors import InputFormatError
-from humrep_lab.fileio import atomic_write
+from humrep_lab.fileio import atomic_path, atomic_write
 from humrep_lab.geometry import check_poses, is_rigid
 from humrep_lab.motion.formats._text import (
     RIGID_TOL,
@@ -145,6 +145,36 @@ def write_joints(path: str | Path, q: ArrayLike) -> None:
         raise ValueError("q: expected finite joint angles")
     with atomic_write(path, newline="") as fh:
         fh.write(_repr_lines(q))
+
+
+JOINT_TABLE_COLUMNS = ("t", "q1", "q2", "q3", "q4", "q5", "q6")
+"""Columns of a joint table (Parquet): time in s and the six joints in rad, URDF convention."""
+
+
+def write_joint_table(path: str | Path, times: ArrayLike, q: ArrayLike,
+                      extra: dict[str, ArrayLike] | None = None) -> None:
+    """Write ``t, q1..q6`` (s, rad URDF) and optional extra columns as Parquet, atomically."""
+    import pandas as pd
+
+    q = np.asarray(q, dtype=float)
+    columns = {"t": np.asarray(times, dtype=float),
+               **{f"q{k + 1}": q[:, k] for k in range(6)}, **(extra or {})}
+    with atomic_path(path) as tmp:
+        pd.DataFrame(columns).to_parquet(tmp, index=False)
+
+
+def read_joint_table(path: str | Path) -> tuple[Array, Array]:
+    """(times (N,) s, joints (N, 6) rad URDF) from a Parquet joint table."""
+    import pandas as pd
+
+    try:
+        frame = pd.read_parquet(path, columns=list(JOINT_TABLE_COLUMNS))
+    except FileNotFoundError:
+        raise InputFormatError("no such file", path=path) from None
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputFormatError(f"not a joint trajectory ({exc})", path=path,
+                               expected="Parquet columns t, q1..q6") from None
+    return frame["t"].to_numpy(float), frame[list(JOINT_TABLE_COLUMNS[1:])].to_numpy(float)
 
 
 # -- tool frames ------------------------------------------------------------------------
