@@ -126,7 +126,7 @@ def _opw_branches(model: RobotModel, T_root_tool: Array, tol: SingularityToleran
 
     m13, m23 = m_x(2), -s1 * r[0][2] + co1 * r[1][2]
     m31, m32, m33 = m_z(0), m_z(1), np.clip(m_z(2), -1.0, 1.0)
-    sin5 = np.sqrt(np.maximum(0.0, 1.0 - m33 * m33))
+    sin5 = np.hypot(m13, m23)           # accurate near θ5 = 0, unlike sqrt(1 − m33²)
     th5 = np.arctan2(sin5, m33)
     th4 = np.arctan2(m23, m13)
     th6 = np.arctan2(m32, -m31)
