@@ -24,6 +24,12 @@ class ExponentialCost:
     breakpoint: float = 1.2
     value_at_two: float = 100.0
 
+    @property
+    def parameters(self) -> Array:
+        """(multiplier, denominator, breakpoint, value_at_two) for the compiled evaluation."""
+        return np.array([self.multiplier, self.denominator, self.breakpoint,
+                         self.value_at_two])
+
     def __call__(self, u: ArrayLike) -> Array:
         """Cost per element of utilisation ``u`` (any shape); NaN stays NaN."""
         u = np.asarray(u, dtype=float)

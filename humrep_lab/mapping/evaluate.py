@@ -9,21 +9,18 @@ and yaw spins the motion about its own centre (yaw and translation barely intera
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab.geometry import inv, make_pose, rot_z
 from humrep_lab.mapping.cost import ExponentialCost
-from humrep_lab.mapping.paths import follow_branches, unwrap_into_limits
-from humrep_lab.robot.analytic_ik import ik_branches
-from humrep_lab.robot.limits import (
-    acceleration_utilisation,
-    position_margin,
-    velocity_utilisation,
-)
+from humrep_lab.mapping.paths import follow_wrist, unwrap_path
 from humrep_lab.robot.model import RobotModel
+from humrep_lab.robot.opw import opw_vectors, solve_arm
 
 Array = NDArray[np.float64]
 
@@ -91,23 +88,186 @@ class Evaluation:
     start_position: Array
 
 
+@njit(cache=True, inline="always")
+def _min(a: float, b: float) -> float:
+    """min that spreads NaN, like numpy's reductions."""
+    return math.nan if math.isnan(a) or math.isnan(b) else min(a, b)
+
+
+@njit(cache=True, inline="always")
+def _max(a: float, b: float) -> float:
+    """max that spreads NaN, like numpy's reductions."""
+    return math.nan if math.isnan(a) or math.isnan(b) else max(a, b)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _reach_pose(T: Array, geometry: Array, side: int) -> float:
+    """Reach margin (m) of one pose ``T`` (4, 4) in ``base_link`` for one shoulder side."""
+    a1, a2, b, c1, c2, c3, c4 = (geometry[0], geometry[1], geometry[2], geometry[3],
+                                 geometry[4], geometry[5], geometry[6])
+    cx = T[0, 3] - c4 * T[0, 2]
+    cy = T[1, 3] - c4 * T[1, 2]
+    d = cx * cx + cy * cy - b * b
+    nx = (math.sqrt(d) if d >= 0.0 else math.nan) - a1 + 2.0 * a1 * side
+    s = math.hypot(nx, T[2, 3] - c4 * T[2, 2] - c1)
+    kappa = math.hypot(a2, c3)
+    return min(c2 + kappa - s, s - abs(c2 - kappa))
+
+
+@njit(cache=True, error_model="numpy")
+def _reach_stack(T_root: Array, geometry: Array) -> Array:
+    out = np.empty((T_root.shape[0], 2))
+    for i in range(T_root.shape[0]):
+        for side in range(2):
+            out[i, side] = _reach_pose(T_root[i], geometry, side)
+    return out
+
+
 def reach_margin(model: RobotModel, T_R_EE: Array) -> Array:
     """Distance (m) of each wrist centre inside the reachable shell, per shoulder side.
 
     (..., 2): front and back shoulder. Negative means out of reach (too far or too close);
     continuous in the placement, so an optimizer can be steered back into the workspace.
     """
-    prm = model.opw
-    T = inv(model.chain.T_base_root) @ T_R_EE
-    c = T[..., :3, 3] - prm.c4 * T[..., :3, 2]
-    nx1 = np.sqrt(c[..., 0] ** 2 + c[..., 1] ** 2 - prm.b ** 2) - prm.a1
-    dz = c[..., 2] - prm.c1
-    kappa = np.hypot(prm.a2, prm.c3)
-    out = []
-    for nx in (nx1, nx1 + 2.0 * prm.a1):
-        s = np.hypot(nx, dz)
-        out.append(np.minimum(prm.c2 + kappa - s, s - abs(prm.c2 - kappa)))
-    return np.stack(out, axis=-1)
+    T = inv(model.chain.T_base_root) @ np.asarray(T_R_EE, dtype=float)
+    flat = np.ascontiguousarray(T.reshape(-1, 4, 4))
+    return _reach_stack(flat, opw_vectors(model)[0]).reshape((*T.shape[:-2], 2))
+
+
+# Layout of the kernel's constants vector (one array: few arguments, cheap calls)
+_C_ROOT, _C_GEOM, _C_OFF, _C_SIGN, _C_TOL = 0, 16, 23, 29, 35
+_C_LO, _C_HI, _C_VEL, _C_J3, _C_ACC, _C_COST, _C_LEN = 38, 44, 50, 56, 57, 63, 67
+# Layout of the per-(placement, branch) figures
+_F_COST, _F_PEAK, _F_POS, _F_REACH = 0, 1, 7, 13
+_F_SING, _F_UNREACH, _F_ACC, _F_LEN = 14, 15, 16, 22
+
+
+@njit(cache=True, error_model="numpy")
+def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.int64],
+                     consts: Array, q: Array, u: Array, figures: Array, start: Array,
+                     with_acc: bool) -> None:
+    """Fill the outputs of :func:`evaluate`: q (P, M, K, 6), u (P, M−1, K, 6), figures
+    (P, K, _F_LEN) and start (P, 3). Figures per element are those of ``robot.limits``
+    (velocity/position/acceleration in the FANUC convention) and ``mapping.cost``:
+    tests/mapping/test_evaluate.py holds the kernel to both."""
+    P, M, K = X.shape[0], T_c_EE.shape[0], branches.shape[0]
+    T_root_base = consts[_C_ROOT:_C_GEOM].reshape((4, 4))
+    geometry, offsets = consts[_C_GEOM:_C_OFF], consts[_C_OFF:_C_SIGN]
+    signs, tol = consts[_C_SIGN:_C_TOL], consts[_C_TOL:_C_LO]
+    lower, upper, velocity = consts[_C_LO:_C_HI], consts[_C_HI:_C_VEL], consts[_C_VEL:_C_J3]
+    j3_velocity_on_urdf_too = consts[_C_J3] != 0.0
+    acceleration, cost_prm = consts[_C_ACC:_C_COST], consts[_C_COST:_C_LEN]
+    T = np.empty((M, 4, 4))                          # flange in base_link, one placement
+    fb = np.empty((3, 4))                            # flange in base, one frame
+    arms = np.empty((4, M, 2, 6))                    # both wrists of each (shoulder, elbow)
+    arm_sing = np.zeros((4, M), dtype=np.bool_)
+    arm_ok = np.zeros((4, M), dtype=np.bool_)
+    raw = np.empty((M, 6))
+    path = np.empty((M, 6))
+    two = np.empty((2, 6))
+    qd = np.empty((max(M - 1, 0), 6))
+    mult, denom, brk, at_two = cost_prm[0], cost_prm[1], cost_prm[2], cost_prm[3]
+    c_b = (math.exp(mult * brk) - 1.0) / denom
+    slope = (at_two - c_b) / (2.0 - brk)
+    with_acc = with_acc and M > 2
+    for p in range(P):
+        cy, sy = math.cos(X[p, 0]), math.sin(X[p, 0])
+        for i in range(M):
+            # T_base_EE = [Rz(yaw) | t] · T_c_EE, then T_root = T_root_base · T_base_EE
+            for c in range(4):
+                x0, y0 = T_c_EE[i, 0, c], T_c_EE[i, 1, c]
+                fb[0, c] = cy * x0 - sy * y0
+                fb[1, c] = sy * x0 + cy * y0
+                fb[2, c] = T_c_EE[i, 2, c]
+            for r in range(3):
+                fb[r, 3] += X[p, 1 + r]
+            if i == 0:
+                start[p, :] = fb[:, 3]
+            for r in range(3):
+                for c in range(4):
+                    T[i, r, c] = (T_root_base[r, 0] * fb[0, c] + T_root_base[r, 1] * fb[1, c]
+                                  + T_root_base[r, 2] * fb[2, c])
+                T[i, r, 3] += T_root_base[r, 3]
+            T[i, 3, :] = 0.0
+            T[i, 3, 3] = 1.0
+        done = np.zeros(4, dtype=np.bool_)
+        for kb in range(K):
+            b = branches[kb]
+            a, shoulder, elbow = b & 3, (b >> 1) & 1, b & 1
+            if not done[a]:
+                for i in range(M):
+                    ok, sing = solve_arm(T[i], geometry, offsets, signs, tol, shoulder,
+                                         elbow, two)
+                    arms[a, i] = two
+                    arm_ok[a, i], arm_sing[a, i] = ok, sing
+                done[a] = True
+            follow_wrist(arms[a, :, 0], arms[a, :, 1], b >> 2, raw)
+            unwrap_path(raw, lower, upper, path)
+            q[p, :, kb] = path
+            r_min = math.inf
+            n_sing = 0
+            n_unreach = 0
+            for i in range(M):
+                r_min = _min(r_min, _reach_pose(T[i], geometry, shoulder))
+                n_sing += arm_sing[a, i]
+                n_unreach += not arm_ok[a, i]
+            figures[p, kb, _F_REACH] = r_min
+            figures[p, kb, _F_SING], figures[p, kb, _F_UNREACH] = n_sing, n_unreach
+            # position margins, speeds, cost in the controller's convention (NaN spreads)
+            for k in range(6):
+                pm = math.inf
+                for i in range(M):
+                    jv = path[i, k] - (path[i, 1] if k == 2 else 0.0)
+                    pm = _min(pm, _min(jv - lower[k], upper[k] - jv))
+                figures[p, kb, _F_POS + k] = pm
+                figures[p, kb, _F_PEAK + k] = 0.0
+            total = 0.0
+            for i in range(M - 1):
+                for k in range(6):
+                    qd[i, k] = (path[i + 1, k] - path[i, k]) / dt[i]
+                for k in range(6):
+                    ui = abs(qd[i, k] - (qd[i, 1] if k == 2 else 0.0)) / velocity[k]
+                    if k == 2 and j3_velocity_on_urdf_too:
+                        ui = _max(ui, abs(qd[i, 2]) / velocity[2])
+                    u[p, i, kb, k] = ui
+                    figures[p, kb, _F_PEAK + k] = _max(figures[p, kb, _F_PEAK + k], ui)
+                    total += (math.expm1(mult * min(ui, brk)) / denom if ui <= brk
+                              else c_b + slope * (ui - brk))
+            figures[p, kb, _F_COST] = total
+            if with_acc:
+                for k in range(6):
+                    figures[p, kb, _F_ACC + k] = 0.0
+                for i in range(M - 2):
+                    dt_mid = 0.5 * (dt[i] + dt[i + 1])
+                    for k in range(6):
+                        dk = (qd[i + 1, k] - qd[i, k]) / dt_mid
+                        if k == 2:
+                            dk -= (qd[i + 1, 1] - qd[i, 1]) / dt_mid
+                        figures[p, kb, _F_ACC + k] = _max(figures[p, kb, _F_ACC + k],
+                                                          abs(dk) / acceleration[k])
+
+
+_CONSTANTS: dict[int, tuple] = {}
+
+
+def _constants(model: RobotModel, cost: ExponentialCost) -> Array:
+    """The kernel's constants vector of a model and cost, built once per pair of objects."""
+    key = id(model) ^ (id(cost) << 1)
+    hit = _CONSTANTS.get(key)
+    if hit is None or hit[0] is not model or hit[1] is not cost:
+        lim = model.limits
+        acc = np.full(6, np.nan) if lim.acceleration is None else lim.acceleration
+        c = np.concatenate([inv(model.chain.T_base_root).ravel(), *opw_vectors(model),
+                            lim.lower, lim.upper, lim.velocity,
+                            [float(lim.j3_velocity_on_urdf_too)], acc, cost.parameters])
+        assert len(c) == _C_LEN
+        if len(_CONSTANTS) > 16:
+            _CONSTANTS.clear()
+        hit = _CONSTANTS[key] = (model, cost, c)
+    return hit[2]
+
+
+_DEFAULT_COST = ExponentialCost()
 
 
 def evaluate(model: RobotModel, motion: FlangeMotion, x: ArrayLike,
@@ -117,41 +277,22 @@ def evaluate(model: RobotModel, motion: FlangeMotion, x: ArrayLike,
     With ``branch`` only the path starting in that branch is built (the branch axis of every
     result then has length 1): what an optimizer over the placement needs, at 1/8 the work.
     """
-    cost = cost or ExponentialCost()
-    T = flange_in_base(motion, x)                                    # (P, M, 4, 4)
-    P, M = T.shape[:2]
-    br = ik_branches(model, T.reshape(-1, 4, 4))
-    q8 = br.q.reshape(P, M, 8, 6)
-    # The wrist swap only exchanges the two wrist labels, and the singular/unreachable flags
-    # are shared by both wrist solutions, so the flag counts of a path are those of its start.
-    sing = br.singular.reshape(P, M, 8)
-    unreach = br.unreachable.reshape(P, M, 8)
-    if branch is None:
-        q = unwrap_into_limits(follow_branches(q8), model.limits)
-        shoulder = (np.arange(8) >> 1) & 1
-    else:
-        pair = [branch & 3, (branch & 3) + 4]
-        start = branch >> 2
-        q = unwrap_into_limits(follow_branches(q8[:, :, pair])[:, :, start:start + 1],
-                               model.limits)
-        sing, unreach = sing[:, :, [branch]], unreach[:, :, [branch]]
-        shoulder = np.array([(branch >> 1) & 1])
-    singular_frames = sing.sum(axis=1)
-    unreachable_frames = unreach.sum(axis=1)
+    X = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
+    branches = _ALL_BRANCHES if branch is None else np.array([branch])
+    P, M, K = len(X), len(motion.T_c_EE), len(branches)
+    with_acc = model.limits.acceleration is not None and M > 2
+    q = np.empty((P, M, K, 6))
+    u = np.empty((P, max(M - 1, 0), K, 6))
+    f = np.empty((P, K, _F_LEN))
+    start = np.empty((P, 3))
+    _evaluate_kernel(np.ascontiguousarray(motion.T_c_EE), motion.dt, X, branches,
+                     _constants(model, cost or _DEFAULT_COST), q, u, f, start, with_acc)
+    return Evaluation(q=q, utilisation=u, cost=f[..., _F_COST], peak=f[..., _F_PEAK:_F_POS],
+                      position_margin=f[..., _F_POS:_F_REACH], reach_margin=f[..., _F_REACH],
+                      singular_frames=f[..., _F_SING].astype(np.int64),
+                      unreachable_frames=f[..., _F_UNREACH].astype(np.int64),
+                      acc_peak=f[..., _F_ACC:_F_LEN] if with_acc else None,
+                      start_position=start)
 
-    qd = np.diff(q, axis=1) / motion.dt[None, :, None, None]
-    u = velocity_utilisation(qd, model.limits)
-    with np.errstate(invalid="ignore"):
-        peak = np.max(u, axis=1) if M > 1 else np.zeros((P, q.shape[2], 6))
-        c = np.sum(cost(u), axis=(1, 3))
-    acc = None
-    if model.limits.acceleration is not None and M > 2:
-        dt_mid = 0.5 * (motion.dt[1:] + motion.dt[:-1])
-        qdd = np.diff(qd, axis=1) / dt_mid[None, :, None, None]
-        acc = np.max(acceleration_utilisation(qdd, model.limits), axis=1)
-    pos_margin = np.min(position_margin(q, model.limits), axis=1)
-    reach = reach_margin(model, T).min(axis=1)                       # (P, 2)
-    return Evaluation(q=q, utilisation=u, cost=c, peak=peak, position_margin=pos_margin,
-                      reach_margin=reach[:, shoulder], singular_frames=singular_frames,
-                      unreachable_frames=unreachable_frames, acc_peak=acc,
-                      start_position=T[:, 0, :3, 3])
+
+_ALL_BRANCHES = np.arange(8)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,11 @@ from humrep_lab.mapping.evaluate import (
     reach_margin,
 )
 from humrep_lab.robot import fk
+from humrep_lab.robot.limits import (
+    acceleration_utilisation,
+    position_margin,
+    velocity_utilisation,
+)
 
 from .conftest import (
     MODEL,
@@ -163,3 +170,48 @@ def test_from_humerus_uses_the_tool_frame(smooth):
     T_MC_EE[:, :3, 3] += m.centroid
     np.testing.assert_allclose(T_MC_EE, inv(smooth.T_R_MC) @ smooth.T_R_EE, atol=1e-12)
     np.testing.assert_allclose(m.dt, np.diff(smooth.times))
+
+
+def _limits_figures(model, q, dt, cost):
+    """The figures of one joint path computed with robot.limits and mapping.cost (numpy)."""
+    qd = np.diff(q, axis=0) / dt[:, None]
+    u = velocity_utilisation(qd, model.limits)
+    qdd = np.diff(qd, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+    acc = acceleration_utilisation(qdd, model.limits)
+    return (u, u.max(axis=0), float(np.sum(cost(u))),
+            position_margin(q, model.limits).min(axis=0),
+            None if acc is None else acc.max(axis=0))
+
+
+@pytest.mark.parametrize("gap", [False, True])
+def test_compiled_figures_equal_robot_limits_and_cost(smooth, gap):
+    """The compiled evaluation's per-element figures are those of robot.limits and
+    mapping.cost, with acceleration limits set and with unreachable frames (NaN spreads)."""
+    model = dataclasses.replace(MODEL, limits=dataclasses.replace(
+        MODEL.limits, acceleration=np.radians([300.0, 250, 300, 600, 600, 900])))
+    m = motion_of(smooth)
+    if gap:
+        T = m.T_c_EE.copy()
+        T[20:23, 0, 3] += 3.0                                  # three frames out of reach
+        m = FlangeMotion(T_c_EE=T, dt=m.dt, centroid=m.centroid)
+    cost = ExponentialCost()
+    ev = evaluate(model, m, smooth.x_true, cost)
+    solved = [b for b in range(8) if np.isfinite(ev.q[0, :20, b]).all()]
+    assert len(solved) >= 2
+    for b in solved:
+        q = ev.q[0, :, b]
+        assert np.isnan(q[20:23]).all() == gap
+        u, peak, c, pm, acc = _limits_figures(model, q, m.dt, cost)
+        np.testing.assert_allclose(ev.utilisation[0, :, b], u, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ev.peak[0, b], peak, rtol=1e-12)
+        np.testing.assert_allclose(ev.cost[0, b], c, rtol=1e-12)
+        np.testing.assert_allclose(ev.position_margin[0, b], pm, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(ev.acc_peak[0, b], acc, rtol=1e-9)
+        if gap:
+            assert ev.unreachable_frames[0, b] == 3 and np.isnan(ev.cost[0, b])
+            reachable = ~np.isnan(q[:, 0])
+            np.testing.assert_allclose(fk(MODEL, q[reachable]),
+                                       flange_in_base(m, smooth.x_true)[0][reachable],
+                                       atol=1e-9)
+    reach = reach_margin(model, flange_in_base(m, smooth.x_true)[0]).min(axis=0)
+    np.testing.assert_allclose(ev.reach_margin[0], reach[(np.arange(8) >> 1) & 1])
