@@ -8,10 +8,12 @@ away from singularities, the start flange position inside a workspace box, and o
 acceleration limits. Objective: the reference's exponential velocity-utilisation cost.
 
 Search: (1) a coarse grid of yaw × distance × height, all 8 branches, evaluated in one
-vectorized batch on a subsampled trajectory; (2) NLopt COBYLA from the best few grid points at
-an intermediate rate; (3) a final check at the full rate, with a short COBYLA polish at the
-full rate if subsampling hid a speed peak. J1 turns the whole arm about the vertical, so the
-grid keeps y = 0 and COBYLA frees all four parameters.
+batch on a subsampled trajectory; (2) NLopt COBYLA from the best few grid points at an
+intermediate rate; (3) a check at the full rate; if subsampling hid a speed peak, COBYLA again
+on the sampled frames plus the full rate's critical frame pairs (an exchange method for the
+per-frame constraints, cheap), and only if that fails a short COBYLA polish at the full rate.
+J1 turns the whole arm about the vertical, so the grid keeps y = 0 and COBYLA frees all four
+parameters. Evaluations are compiled (:mod:`humrep_lab.mapping.evaluate`).
 """
 
 from __future__ import annotations
@@ -66,6 +68,9 @@ class MappingSettings:
     heights_m: tuple[float, ...] = (-0.3, 0.1, 0.5)
     starts: int = 2
     max_evals: int = 40
+    exchange_rounds: int = 3          # add the full rate's critical frames, re-solve
+    exchange_evals: int = 30
+    exchange_threshold: float = 0.9   # frames whose speed exceeds this × the allowed peak
     polish_evals: int = 40
     xtol_rad: float = 2e-3
     xtol_m: float = 5e-4
@@ -152,16 +157,14 @@ def _constraint_table(ev: Evaluation, s: MappingSettings, strict: bool = False) 
     P, K = ev.cost.shape
     u_max = s.max_utilisation - (0.0 if strict else s.utilisation_margin)
     m_min = 0.0 if strict else np.radians(s.position_margin_deg)
-    box_lo, box_hi = np.asarray(s.workspace.lower), np.asarray(s.workspace.upper)
-    start = np.broadcast_to(ev.start_position[:, None, :], (P, K, 3))
-    g = np.concatenate([
-        ev.peak - u_max,
-        m_min - ev.position_margin,
-        (s.reach_safety_m - ev.reach_margin)[..., None],
-        box_lo - start,
-        start - box_hi,
-    ], axis=-1)
-    return np.where(np.isnan(g), 1.0, g)
+    g = np.empty((P, K, 19))
+    g[..., :6] = ev.peak - u_max
+    g[..., 6:12] = m_min - ev.position_margin
+    g[..., 12] = s.reach_safety_m - ev.reach_margin
+    g[..., 13:16] = (np.asarray(s.workspace.lower) - ev.start_position)[:, None, :]
+    g[..., 16:19] = (ev.start_position - np.asarray(s.workspace.upper))[:, None, :]
+    np.copyto(g, 1.0, where=np.isnan(g))
+    return g
 
 
 def _constraints(ev: Evaluation, p: int, b: int, s: MappingSettings,
@@ -198,7 +201,7 @@ class _Problem:
         self._ev: Evaluation | None = None
 
     def _eval(self, x: Array) -> Evaluation:
-        if self._x is None or not np.array_equal(x, self._x):
+        if self._x is None or x.tobytes() != self._x.tobytes():
             self._ev = evaluate(self.model, self.motion, x[None], self.s.cost, self.branch)
             self._x = x.copy()
             self.evals += 1
@@ -212,12 +215,13 @@ class _Problem:
     def constraints(self, result: Array, x: Array, grad: Array) -> None:
         result[:] = _constraints(self._eval(x), 0, 0, self.s)
 
-    def solve(self, x0: Array, max_evals: int) -> Array:
+    def solve(self, x0: Array, max_evals: int, step_scale: float = 1.0) -> Array:
+        """COBYLA from x0; ``step_scale`` < 1 for a start already close to the optimum."""
         opt = nlopt.opt(nlopt.LN_COBYLA, 4)
         opt.set_min_objective(self.objective)
         opt.add_inequality_mconstraint(self.constraints, np.full(19, 1e-9))
         opt.set_xtol_abs([self.s.xtol_rad, self.s.xtol_m, self.s.xtol_m, self.s.xtol_m])
-        opt.set_initial_step([np.radians(15.0), 0.05, 0.05, 0.05])
+        opt.set_initial_step(step_scale * np.array([np.radians(15.0), 0.05, 0.05, 0.05]))
         opt.set_ftol_rel(self.s.ftol_rel)
         opt.set_maxeval(max_evals)
         try:
@@ -314,6 +318,28 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
 
     ev = evaluate(model, full, x[None], s.cost, b)
     evals += 1
+    # Subsampling averages speeds over a sampling interval and can hide a peak. Exchange
+    # method: add the frame pairs where the full-rate speed is near or over the allowed peak
+    # (and each joint's extreme position) to the sampled frames and re-solve there, warm;
+    # polish at the full rate only if that does not suffice.
+    idx = _subsample(n, rate, s.refine_rate_hz)
+    u_allowed = s.max_utilisation - s.utilisation_margin
+    for _ in range(s.exchange_rounds):
+        if _key(ev, s)[0] == 0.0:
+            break
+        u = ev.utilisation[0, :, 0, :]
+        hot = np.flatnonzero(~np.all(u <= s.exchange_threshold * u_allowed, axis=1))
+        extreme = np.argmin(position_margin(ev.q[0, :, 0, :], model.limits), axis=0)
+        grown = np.union1d(idx, np.concatenate([hot, hot + 1, extreme]))
+        if len(grown) == len(idx):
+            break
+        idx = grown
+        prob = _Problem(model, _motion_at(full, times, idx), b, s)
+        x_c = prob.solve(x, s.exchange_evals, step_scale=0.3)
+        ev_c = evaluate(model, full, x_c[None], s.cost, b)
+        evals += prob.evals + 1
+        if _key(ev_c, s) < _key(ev, s):
+            x, ev = x_c, ev_c
     if _key(ev, s)[0] > 0 and s.polish_evals > 0:
         prob = _Problem(model, full, b, s)
         x_p = prob.solve(x, s.polish_evals)
