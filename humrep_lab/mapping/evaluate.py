@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab.geometry import inv, make_pose, rot_z
 from humrep_lab.mapping.cost import ExponentialCost
-from humrep_lab.mapping.paths import follow_wrist, unwrap_path
+from humrep_lab.mapping.paths import select_wrist, unwrap_path, wrist_flips
 from humrep_lab.robot.model import RobotModel
 from humrep_lab.robot.opw import opw_vectors, solve_arm
 
@@ -162,6 +162,8 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
     arms = np.empty((4, M, 2, 6))                    # both wrists of each (shoulder, elbow)
     arm_sing = np.zeros((4, M), dtype=np.bool_)
     arm_ok = np.zeros((4, M), dtype=np.bool_)
+    arm_flips = np.zeros((4, M), dtype=np.bool_)
+    reach_f = np.empty((2, M))                       # reach margin per shoulder and frame
     raw = np.empty((M, 6))
     path = np.empty((M, 6))
     two = np.empty((2, 6))
@@ -191,6 +193,7 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
             T[i, 3, :] = 0.0
             T[i, 3, 3] = 1.0
         done = np.zeros(4, dtype=np.bool_)
+        reach_done = np.zeros(2, dtype=np.bool_)
         for kb in range(K):
             b = branches[kb]
             a, shoulder, elbow = b & 3, (b >> 1) & 1, b & 1
@@ -200,15 +203,20 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
                                          elbow, two)
                     arms[a, i] = two
                     arm_ok[a, i], arm_sing[a, i] = ok, sing
+                wrist_flips(arms[a, :, 0], arms[a, :, 1], arm_flips[a])
                 done[a] = True
-            follow_wrist(arms[a, :, 0], arms[a, :, 1], b >> 2, raw)
+            if not reach_done[shoulder]:
+                for i in range(M):
+                    reach_f[shoulder, i] = _reach_pose(T[i], geometry, shoulder)
+                reach_done[shoulder] = True
+            select_wrist(arms[a, :, 0], arms[a, :, 1], arm_flips[a], b >> 2, raw)
             unwrap_path(raw, lower, upper, path)
             q[p, :, kb] = path
             r_min = math.inf
             n_sing = 0
             n_unreach = 0
             for i in range(M):
-                r_min = _min(r_min, _reach_pose(T[i], geometry, shoulder))
+                r_min = _min(r_min, reach_f[shoulder, i])
                 n_sing += arm_sing[a, i]
                 n_unreach += not arm_ok[a, i]
             figures[p, kb, _F_REACH] = r_min

@@ -43,17 +43,33 @@ def _wrapped_distance(a: Array, b: Array) -> float:
 
 
 @njit(cache=True, error_model="numpy")
-def follow_wrist(A: Array, B: Array, start: int, out: Array) -> None:
-    """The path (M, 6) into ``out`` that starts with wrist ``start`` (0: ``A``, 1: ``B``) of
-    one arm, A/B (M, 6) its wrist-0/wrist-1 labelled solutions, and keeps the wrist continuous.
-    A frame with NaN (unreachable) never counts as a swap."""
-    flipped = False
+def wrist_flips(A: Array, B: Array, flipped: NDArray[np.bool_]) -> None:
+    """Per frame (M,), into ``flipped``: whether the wrist labels of one arm are swapped
+    relative to frame 0, from A/B (M, 6), its wrist-0/wrist-1 labelled solutions. A frame with
+    NaN (unreachable) never counts as a swap."""
+    state = False
     for i in range(A.shape[0]):
         if i > 0 and _wrapped_distance(B[i], A[i - 1]) < _wrapped_distance(A[i], A[i - 1]):
-            flipped = not flipped
-        use_b = flipped != (start == 1)
+            state = not state
+        flipped[i] = state
+
+
+@njit(cache=True, error_model="numpy")
+def select_wrist(A: Array, B: Array, flipped: NDArray[np.bool_], start: int, out: Array) -> None:
+    """The continuous path (M, 6) into ``out`` that starts with wrist ``start`` (0: A, 1: B)."""
+    for i in range(A.shape[0]):
+        use_b = flipped[i] != (start == 1)
         for k in range(6):
             out[i, k] = B[i, k] if use_b else A[i, k]
+
+
+@njit(cache=True, error_model="numpy")
+def follow_wrist(A: Array, B: Array, start: int, out: Array) -> None:
+    """The path (M, 6) into ``out`` that starts with wrist ``start`` (0: ``A``, 1: ``B``) of
+    one arm, A/B (M, 6) its wrist-0/wrist-1 labelled solutions, and keeps the wrist continuous."""
+    flipped = np.empty(A.shape[0], dtype=np.bool_)
+    wrist_flips(A, B, flipped)
+    select_wrist(A, B, flipped, start, out)
 
 
 @njit(cache=True, error_model="numpy")
