@@ -234,3 +234,27 @@ def test_map_toolframes_keeps_order_and_picks_the_best(smooth):
     assert sweep.feasible.tolist() == [True, True]
     assert sweep.best == choose(sweep.results)
     assert sweep.chosen is sweep.results[sweep.best]
+
+
+def test_exchange_recovers_the_speed_peaks_that_subsampling_hides(realdata):
+    """CMU 09_06 run at 200 Hz: at the 25 Hz refine rate the J3 speed looks 3× lower than at
+    the full rate. Without the exchange step (and without a full-rate polish) the search ends
+    infeasible; with it, feasible at the full rate and without the polish's evaluations."""
+    from humrep_lab.motion.io import read_trajectory
+    from humrep_lab.motion.kinematics import resample
+    from humrep_lab.motion.progression import remove_progression
+
+    traj, _ = remove_progression(read_trajectory(realdata / "cmu-run" / "09_06-run.amc",
+                                                 side="right"))
+    traj = resample(traj, 200.0)
+    tool = make_pose(np.eye(3), [0.0, 0.0, 0.25])
+    base = MappingSettings(polish_evals=0)
+    blind = map_trajectory(traj.times, traj.T_lab_humerus, tool,
+                           settings=MappingSettings(polish_evals=0, exchange_rounds=0))
+    assert not blind.feasible and blind.max_utilisation > 1.0
+    seen = map_trajectory(traj.times, traj.T_lab_humerus, tool, settings=base)
+    assert seen.feasible and seen.max_utilisation <= 1.0
+    assert seen.max_pos_err_mm < 1e-6
+    polished = map_trajectory(traj.times, traj.T_lab_humerus, tool,
+                              settings=MappingSettings(exchange_rounds=0))
+    assert seen.evaluations < polished.evaluations
