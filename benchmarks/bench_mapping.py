@@ -6,11 +6,15 @@ CMU 14_14 jumping jacks 0-3 s, CMU 09_06 run (1.2 s), HDM05 jog from the C3D mar
 pyomeca box lift 0-3 s; the two overground runs seen from a frame moving with the body's mean
 horizontal velocity (accelerations unchanged). Cases per trial, one JSON line each:
 
-- ``ours_36_toolframes``: the paper's 36 virtual tool frames (default fixture), total seconds.
+- ``kernel_load``: the first evaluation in a fresh process (loads the compiled kernels from
+  numba's on-disk cache; the very first run after installing compiles them, ~8 s, once).
+- ``ours_36_toolframes``: the paper's 36 virtual tool frames (default fixture), total seconds
+  and seconds per tool frame.
 - ``ours_single`` and ``reference_df``: the same single tool frame (humerus on the flange axis,
   head 0.25 m out; the baseline's benchmark frame) and the same start-pose workspace box,
-  with ``speedup`` = reference seconds / ours; ``reference_df_as_written``: the same solve
-  with the reference's cost structure (three derivations per evaluation).
+  with ``speedup`` = reference seconds / ours (best of 5 for ours, of 2 for the reference);
+  ``reference_df_as_written``: the same solve with the reference's cost structure (three
+  derivations per evaluation).
 - ``library_all_cores``: every trial × 36 tool frames through ``map_library`` on all cores.
 """
 
@@ -24,10 +28,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(__file__))
 
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
-from _common import emit
+from _common import best_time, emit
 from reference_df import solve_reference_df
 
 from humrep_lab.geometry import make_pose
@@ -65,38 +70,45 @@ def load(path: Path, seconds: float | None, overground: bool):
 
 def main() -> None:
     trials = {name: load(*spec) for name, spec in TRIALS.items()}
+    first = next(iter(trials.values()))
+    t0 = time.perf_counter()
+    map_trajectory(first.times[:20], first.T_lab_humerus[:20], T_EE_SINGLE)
+    emit("kernel_load", 20, time.perf_counter() - t0)
+    box = (np.array(BOX.lower), np.array(BOX.upper))
     for name, traj in trials.items():
         n = len(traj)
         vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default))
         sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels)
         best = sweep.chosen
-        emit(f"ours_36_toolframes/{name}", n, sum(r.seconds for r in sweep.results),
+        total = sum(r.seconds for r in sweep.results)
+        emit(f"ours_36_toolframes/{name}", n, total, seconds_per_toolframe=total / 36,
              feasible_toolframes=int(sweep.feasible.sum()),
              best_max_vel_utilisation=round(best.max_utilisation, 4),
              max_pos_err_mm=best.max_pos_err_mm, max_rot_err_deg=best.max_rot_err_deg)
 
-        ours = map_trajectory(traj.times, traj.T_lab_humerus, T_EE_SINGLE,
-                              settings=MappingSettings(workspace=BOX))
-        emit(f"ours_single/{name}", n, ours.seconds, feasible=ours.feasible,
+        t_ours, ours = best_time(lambda traj=traj: map_trajectory(
+            traj.times, traj.T_lab_humerus, T_EE_SINGLE,
+            settings=MappingSettings(workspace=BOX)), repeat=5)
+        emit(f"ours_single/{name}", n, t_ours, feasible=ours.feasible,
              max_vel_utilisation=round(ours.max_utilisation, 4),
              max_pos_err_mm=ours.max_pos_err_mm, max_rot_err_deg=ours.max_rot_err_deg,
              evaluations=ours.evaluations)
-        ref = solve_reference_df(traj.T_lab_humerus, float(np.median(np.diff(traj.times))),
-                                 T_EE_SINGLE, workspace=(np.array(BOX.lower),
-                                                         np.array(BOX.upper)))
+        dt = float(np.median(np.diff(traj.times)))
+        refs = [solve_reference_df(traj.T_lab_humerus, dt, T_EE_SINGLE, workspace=box)
+                for _ in range(2)]
+        ref = min(refs, key=lambda r: r.seconds)
         emit(f"reference_df/{name}", n, ref.seconds, feasible=bool(ref.feasible),
              max_vel_utilisation=round(float(ref.max_vel_utilisation.max()), 4),
              max_pos_err_mm=round(ref.max_pos_err_mm, 5),
              max_rot_err_deg=round(ref.max_rot_err_deg, 6), evaluations=ref.n_evals,
-             speedup=round(ref.seconds / ours.seconds, 1))
+             speedup=round(ref.seconds / t_ours, 1))
         # the same with the reference's own cost structure: computeDerived three times per
         # fitness evaluation (objective, equalities, inequalities; seed_pipeline.md §4.5)
-        ref3 = solve_reference_df(traj.T_lab_humerus, float(np.median(np.diff(traj.times))),
-                                  T_EE_SINGLE, workspace=(np.array(BOX.lower),
-                                                          np.array(BOX.upper)),
-                                  derivations_per_evaluation=3)
+        ref3 = min((solve_reference_df(traj.T_lab_humerus, dt, T_EE_SINGLE, workspace=box,
+                                       derivations_per_evaluation=3) for _ in range(2)),
+                   key=lambda r: r.seconds)
         emit(f"reference_df_as_written/{name}", n, ref3.seconds, evaluations=ref3.n_evals,
-             derivations=ref3.n_derivations, speedup=round(ref3.seconds / ours.seconds, 1))
+             derivations=ref3.n_derivations, speedup=round(ref3.seconds / t_ours, 1))
 
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "trials"

@@ -285,22 +285,57 @@ def evaluate(model: RobotModel, motion: FlangeMotion, x: ArrayLike,
     With ``branch`` only the path starting in that branch is built (the branch axis of every
     result then has length 1): what an optimizer over the placement needs, at 1/8 the work.
     """
-    X = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
+    X = np.atleast_2d(np.asarray(x, dtype=float))
     branches = _ALL_BRANCHES if branch is None else np.array([branch])
-    P, M, K = len(X), len(motion.T_c_EE), len(branches)
-    with_acc = model.limits.acceleration is not None and M > 2
-    q = np.empty((P, M, K, 6))
-    u = np.empty((P, max(M - 1, 0), K, 6))
-    f = np.empty((P, K, _F_LEN))
-    start = np.empty((P, 3))
-    _evaluate_kernel(np.ascontiguousarray(motion.T_c_EE), motion.dt, X, branches,
-                     _constants(model, cost or _DEFAULT_COST), q, u, f, start, with_acc)
-    return Evaluation(q=q, utilisation=u, cost=f[..., _F_COST], peak=f[..., _F_PEAK:_F_POS],
-                      position_margin=f[..., _F_POS:_F_REACH], reach_margin=f[..., _F_REACH],
-                      singular_frames=f[..., _F_SING].astype(np.int64),
-                      unreachable_frames=f[..., _F_UNREACH].astype(np.int64),
-                      acc_peak=f[..., _F_ACC:_F_LEN] if with_acc else None,
-                      start_position=start)
+    return _Buffers(model, motion, cost, branches, len(X)).run(X)
+
+
+class _Buffers:
+    """Constants and output arrays of the compiled pass for P placements × the branches."""
+
+    def __init__(self, model: RobotModel, motion: FlangeMotion, cost: ExponentialCost | None,
+                 branches: NDArray[np.int64], P: int) -> None:
+        M, K = len(motion.T_c_EE), len(branches)
+        self.T_c_EE = np.ascontiguousarray(motion.T_c_EE)
+        self.dt = np.ascontiguousarray(motion.dt)
+        self.branches = branches
+        self.consts = _constants(model, cost or _DEFAULT_COST)
+        self.with_acc = model.limits.acceleration is not None and M > 2
+        self.q = np.empty((P, M, K, 6))
+        self.u = np.empty((P, max(M - 1, 0), K, 6))
+        self.f = np.empty((P, K, _F_LEN))
+        self.start = np.empty((P, 3))
+
+    def run(self, X: Array) -> Evaluation:
+        f = self.f
+        _evaluate_kernel(self.T_c_EE, self.dt, np.ascontiguousarray(X, dtype=float),
+                         self.branches, self.consts, self.q, self.u, f, self.start,
+                         self.with_acc)
+        return Evaluation(q=self.q, utilisation=self.u, cost=f[..., _F_COST],
+                          peak=f[..., _F_PEAK:_F_POS], position_margin=f[..., _F_POS:_F_REACH],
+                          reach_margin=f[..., _F_REACH],
+                          singular_frames=f[..., _F_SING].astype(np.int64),
+                          unreachable_frames=f[..., _F_UNREACH].astype(np.int64),
+                          acc_peak=f[..., _F_ACC:_F_LEN] if self.with_acc else None,
+                          start_position=self.start)
+
+
+class BranchEvaluator:
+    """:func:`evaluate` of one placement on one branch, for an optimizer's many calls.
+
+    Constants and output arrays are set up once, so a call costs the compiled pass plus a few
+    microseconds. The arrays of the returned :class:`Evaluation` are **reused by the next
+    call**: copy what must outlive it.
+    """
+
+    def __init__(self, model: RobotModel, motion: FlangeMotion, branch: int,
+                 cost: ExponentialCost | None = None) -> None:
+        self._buffers = _Buffers(model, motion, cost, np.array([branch]), 1)
+        self._X = np.empty((1, 4))
+
+    def __call__(self, x: ArrayLike) -> Evaluation:
+        self._X[0] = x
+        return self._buffers.run(self._X)
 
 
 _ALL_BRANCHES = np.arange(8)

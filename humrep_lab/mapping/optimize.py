@@ -19,16 +19,19 @@ parameters. Evaluations are compiled (:mod:`humrep_lab.mapping.evaluate`).
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import asdict, dataclass, field
 
 import nlopt
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from humrep_lab.geometry import log_so3
 from humrep_lab.mapping.cost import ExponentialCost
 from humrep_lab.mapping.evaluate import (
+    BranchEvaluator,
     Evaluation,
     FlangeMotion,
     evaluate,
@@ -154,17 +157,31 @@ def _constraint_table(ev: Evaluation, s: MappingSettings, strict: bool = False) 
     6 speed peaks, 6 position margins, reach, 6 workspace-box faces. Unless ``strict``, the
     search keeps the settings' small safety margins from the speed and position limits, so
     that round-off at a boundary never decides feasibility."""
-    P, K = ev.cost.shape
     u_max = s.max_utilisation - (0.0 if strict else s.utilisation_margin)
     m_min = 0.0 if strict else np.radians(s.position_margin_deg)
-    g = np.empty((P, K, 19))
-    g[..., :6] = ev.peak - u_max
-    g[..., 6:12] = m_min - ev.position_margin
-    g[..., 12] = s.reach_safety_m - ev.reach_margin
-    g[..., 13:16] = (np.asarray(s.workspace.lower) - ev.start_position)[:, None, :]
-    g[..., 16:19] = (ev.start_position - np.asarray(s.workspace.upper))[:, None, :]
-    np.copyto(g, 1.0, where=np.isnan(g))
+    prm = np.array([u_max, m_min, s.reach_safety_m, *s.workspace.lower, *s.workspace.upper])
+    g = np.empty((*ev.cost.shape, 19))
+    _fill_constraints(ev.peak, ev.position_margin, ev.reach_margin, ev.start_position, prm, g)
     return g
+
+
+@njit(cache=True)
+def _fill_constraints(peak: Array, pos_margin: Array, reach: Array, start: Array, prm: Array,
+                      g: Array) -> None:
+    """g (P, K, 19) of :func:`_constraint_table`; ``prm`` = (allowed peak, position margin,
+    reach safety, box lower (3), box upper (3))."""
+    for p in range(g.shape[0]):
+        for b in range(g.shape[1]):
+            for k in range(6):
+                g[p, b, k] = peak[p, b, k] - prm[0]
+                g[p, b, 6 + k] = prm[1] - pos_margin[p, b, k]
+            g[p, b, 12] = prm[2] - reach[p, b]
+            for k in range(3):
+                g[p, b, 13 + k] = prm[3 + k] - start[p, k]
+                g[p, b, 16 + k] = start[p, k] - prm[6 + k]
+            for k in range(19):
+                if math.isnan(g[p, b, k]):
+                    g[p, b, k] = 1.0
 
 
 def _constraints(ev: Evaluation, p: int, b: int, s: MappingSettings,
@@ -197,12 +214,13 @@ class _Problem:
                  s: MappingSettings) -> None:
         self.model, self.motion, self.branch, self.s = model, motion, branch, s
         self.evals = 0
+        self._evaluator = BranchEvaluator(model, motion, branch, s.cost)
         self._x: Array | None = None
         self._ev: Evaluation | None = None
 
     def _eval(self, x: Array) -> Evaluation:
         if self._x is None or x.tobytes() != self._x.tobytes():
-            self._ev = evaluate(self.model, self.motion, x[None], self.s.cost, self.branch)
+            self._ev = self._evaluator(x)
             self._x = x.copy()
             self.evals += 1
         assert self._ev is not None
@@ -398,8 +416,10 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
     # NaN (no joint path at all) rather than numpy's All-NaN RuntimeWarning on stderr
     pos_err = float(np.nanmax(pos)) if np.isfinite(pos).any() else float("nan")
     rot_err = float(np.nanmax(rot)) if np.isfinite(rot).any() else float("nan")
-    peak_frame = np.array([int(np.nanargmax(u[:, j])) if np.isfinite(u[:, j]).any() else -1
-                           for j in range(6)])
+    known = np.isfinite(u)
+    peak_frame = np.where(known.any(axis=0),
+                          np.argmax(np.where(known, u, -np.inf), axis=0), -1) if len(u) \
+        else np.full(6, -1)
     return MappingResult(
         times=times, q=q, x=x, T_R_MC=placement_pose(x, motion.centroid), T_EE_H=T_EE_H,
         branch=b, feasible=not reasons, reasons=tuple(reasons), cost=float(ev.cost[0, 0]),
