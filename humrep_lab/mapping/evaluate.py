@@ -1,10 +1,15 @@
-"""Evaluate placements of a flange trajectory in the robot workspace, vectorized.
+"""Evaluate placements of a flange trajectory in the robot workspace (compiled).
 
 A *placement* puts the recorded motion into the robot base frame by a rotation about the
 vertical (gravity) axis and a translation, the only rigid maps that leave gravity — and so the
 loads — unchanged. It is parameterized about the centroid ``c`` of the humerus path:
 ``T_R_MC = Trans(t) · Rz(yaw) · Trans(−c)``, so ``t`` is where the centroid lands in ``base``
 and yaw spins the motion about its own centre (yaw and translation barely interact).
+
+One evaluation solves every frame with the analytic IK (:func:`humrep_lab.robot.opw.solve_arm`),
+connects the frames into continuous paths per starting branch (:mod:`mapping.paths`) and
+scores them, in one numba-compiled pass: the placement search makes ~100 evaluations of
+15–600 frames per tool frame, where numpy would spend its time in per-call overhead.
 """
 
 from __future__ import annotations
