@@ -140,8 +140,11 @@ def reach_margin(model: RobotModel, T_R_EE: Array) -> Array:
 
 
 # Layout of the kernel's constants vector (one array: few arguments, cheap calls)
-_C_ROOT, _C_GEOM, _C_OFF, _C_SIGN, _C_TOL = 0, 16, 23, 29, 35
-_C_LO, _C_HI, _C_VEL, _C_J3, _C_ACC, _C_COST, _C_LEN = 38, 44, 50, 56, 57, 63, 67
+# blocks: T_root_base (16), OPW geometry (8), offsets, signs (6 each), singularity tolerances
+# (3), lower, upper, velocity limits (6 each), J3 speed rule (1), acceleration limits (6),
+# cost parameters (4); _C_* are the block starts
+(_C_ROOT, _C_GEOM, _C_OFF, _C_SIGN, _C_TOL, _C_LO, _C_HI, _C_VEL, _C_J3, _C_ACC, _C_COST,
+ _C_LEN) = (int(v) for v in np.cumsum([0, 16, 8, 6, 6, 3, 6, 6, 6, 1, 6, 4]))
 # Layout of the per-(placement, branch) figures
 _F_COST, _F_PEAK, _F_POS, _F_REACH = 0, 1, 7, 13
 _F_SING, _F_UNREACH, _F_ACC, _F_LEN = 14, 15, 16, 22

@@ -1,6 +1,7 @@
 """Analytic inverse kinematics of the M-20iA (ortho-parallel basis + spherical wrist).
 
-Closed-form solution of Brandstötter, Angerer & Hofbaur (2014), vectorized over N poses. Every
+Closed-form solution of Brandstötter, Angerer & Hofbaur (2014), compiled per pose in
+:mod:`humrep_lab.robot.opw`; here the turn variants and status bits, vectorized. Every
 pose yields up to 8 branches (shoulder front/back × elbow × wrist flip). Three joints travel
 more than a full turn in the controller's convention (J3 −185…273°, J4 ±200°, J6 ±270°), so
 each branch also comes in up to 2 × 2 × 2 turn variants. The result has a fixed layout of 64
@@ -23,8 +24,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from humrep_lab.geometry import check_poses, inv, wrap_angle
+from humrep_lab.geometry import check_poses, inv
 from humrep_lab.robot.model import RobotModel
+from humrep_lab.robot.opw import SingularityTolerances, opw_vectors, solve_branches
+
+__all__ = ["OUT_OF_LIMITS", "SINGULAR", "UNREACHABLE", "BranchSolutions", "IKSolutions",
+           "SingularityTolerances", "ik", "ik_branches"]
 
 Array = NDArray[np.float64]
 
@@ -38,15 +43,6 @@ N_SLOTS = N_BRANCHES * N_TURNS
 # For each (j3, j4, j6) turn variant, which of [q1..q6, q3_alt, q4_alt, q6_alt] fills q1..q6.
 _SLOT_COLUMNS = np.array([[0, 1, 6 if t3 else 2, 7 if t4 else 3, 4, 8 if t6 else 5]
                           for t3 in (0, 1) for t4 in (0, 1) for t6 in (0, 1)]).ravel()
-
-
-@dataclass(frozen=True)
-class SingularityTolerances:
-    """Where a solution counts as singular (each default stated once, here)."""
-
-    wrist: float = 1e-6      # |sin θ5| below this: J4 and J6 axes aligned
-    shoulder: float = 1e-6   # m, wrist centre distance from the J1 axis
-    elbow: float = 1e-9      # 1 - |cos| of the elbow angle: arm fully stretched or folded
 
 
 @dataclass(frozen=True)
@@ -72,98 +68,14 @@ class IKSolutions:
         return np.asarray(slot) // N_TURNS
 
 
-def _acos(x: Array) -> Array:
-    """arccos that tolerates rounding just outside [-1, 1] and gives NaN beyond it."""
-    x = np.where(np.abs(x) <= 1.0 + 1e-12, np.clip(x, -1.0, 1.0), np.nan)
-    return np.arccos(x)
-
-
-def _opw_branches(model: RobotModel, T_root_tool: Array, tol: SingularityTolerances
-                  ) -> tuple[list[Array], NDArray[np.bool_]]:
-    """OPW angles per joint, each broadcastable to (N, 2 wrist, 2 shoulder, 2 elbow), before
-    offsets and signs; and the singular mask (N, 2, 2, 2)."""
-    prm = model.opw
-    a1, a2, b, c1, c2, c3, c4 = prm.a1, prm.a2, prm.b, prm.c1, prm.c2, prm.c3, prm.c4
-    R = T_root_tool[:, :3, :3]
-    c = T_root_tool[:, :3, 3] - c4 * R[:, :, 2]          # wrist centre in base_link
-    cx, cy, cz = c[:, 0], c[:, 1], c[:, 2]
-
-    rho2 = cx * cx + cy * cy
-    with np.errstate(invalid="ignore"):
-        nx1 = np.sqrt(rho2 - b * b) - a1
-    tmp1 = np.arctan2(cy, cx)
-    tmp2 = np.arctan2(b, nx1 + a1)
-    th1 = np.stack([tmp1 - tmp2, tmp1 + tmp2 - np.pi], axis=1)       # (N, 2): front, back
-
-    tmp3 = cz - c1
-    kappa2 = a2 * a2 + c3 * c3
-    nxs = np.stack([nx1, nx1 + 2.0 * a1], axis=1)                    # horizontal reach per side
-    s2 = nxs * nxs + tmp3[:, None] ** 2                              # squared shoulder->wrist
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cos_b = (s2 + c2 * c2 - kappa2) / (2.0 * np.sqrt(s2) * c2)
-        cos_e = (s2 - c2 * c2 - kappa2) / (2.0 * c2 * np.sqrt(kappa2))
-    alpha = np.stack([np.arctan2(nx1, tmp3), -np.arctan2(nx1 + 2.0 * a1, tmp3)], axis=1)
-    acb, ace = _acos(cos_b), _acos(cos_e)
-    off3 = np.arctan2(a2, c3)
-    # (N, 2 shoulder, 2 elbow); elbow 0: θ2 = α - acos, θ3 = +acos; elbow 1: the mirror
-    th2 = np.stack([alpha - acb, alpha + acb], axis=2)
-    th3 = np.stack([ace - off3, -ace - off3], axis=2)
-    th1e = np.broadcast_to(th1[:, :, None], th2.shape)
-
-    # Wrist: M = (Rz(θ1) Ry(θ2+θ3))^T R = Rz(θ4) Ry(θ5) Rz(θ6) (ZYZ). The rows of the first
-    # factor's transpose are the columns x, y, z below; M_ij = col_i . R[:, j].
-    s1, co1 = np.sin(th1)[:, :, None], np.cos(th1)[:, :, None]     # (N, 2, 1)
-    s23, c23 = np.sin(th2 + th3), np.cos(th2 + th3)
-    r = [[R[:, i, j, None, None] for j in range(3)] for i in range(3)]
-    xx, xy, xz = co1 * c23, s1 * c23, -s23
-    zx, zy, zz = co1 * s23, s1 * s23, c23
-
-    def m_x(j: int) -> Array:
-        return xx * r[0][j] + xy * r[1][j] + xz * r[2][j]
-
-    def m_z(j: int) -> Array:
-        return zx * r[0][j] + zy * r[1][j] + zz * r[2][j]
-
-    m13, m23 = m_x(2), -s1 * r[0][2] + co1 * r[1][2]
-    m31, m32, m33 = m_z(0), m_z(1), np.clip(m_z(2), -1.0, 1.0)
-    sin5 = np.hypot(m13, m23)           # accurate near θ5 = 0, unlike sqrt(1 − m33²)
-    th5 = np.arctan2(sin5, m33)
-    th4 = np.arctan2(m23, m13)
-    th6 = np.arctan2(m32, -m31)
-    wrist_sing = sin5 < tol.wrist
-    if np.any(wrist_sing):
-        # Only θ4 ± θ6 is defined there: take θ4 = 0 and put the whole turn into θ6.
-        m11, m21 = m_x(0), -s1 * r[0][0] + co1 * r[1][0]
-        th6_sing = np.arctan2(m21, np.where(m33 > 0, m11, -m11))
-        th4 = np.where(wrist_sing, 0.0, th4)
-        th6 = np.where(wrist_sing, th6_sing, th6)
-
-    shoulder_sing = (np.sqrt(rho2) < tol.shoulder)[:, None, None]
-    elbow_sing = (np.abs(1.0 - np.abs(cos_e)) < tol.elbow)[:, :, None]
-    sing = wrist_sing | shoulder_sing | elbow_sing                 # (N, 2, 2)
-
-    # Joints 1-3 do not depend on the wrist flip: (N, 1, 2, 2), broadcast against (N, 2, 2, 2).
-    # The flipped wrist is (θ4 + π, -θ5, θ6 - π).
-    th = [th1e[:, None], th2[:, None], th3[:, None],
-          np.stack([th4, th4 + np.pi], axis=1), np.stack([th5, -th5], axis=1),
-          np.stack([th6, th6 - np.pi], axis=1)]
-    singular = np.broadcast_to(sing[:, None], (len(R), 2, 2, 2))
-    return th, singular
-
-
 def _principal_solutions(model: RobotModel, T_base_tool0: ArrayLike,
                          tol: SingularityTolerances | None
-                         ) -> tuple[list[Array], NDArray[np.bool_], NDArray[np.bool_]]:
-    """URDF joints per joint (broadcastable to (N, 2, 2, 2)) at turn 0, singular and
-    unreachable masks (N, 2, 2, 2)."""
+                         ) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
+    """URDF joints, joint-major (6, N, 2 wrist, 2 shoulder, 2 elbow), at turn 0 (FANUC J3 in
+    (−π, π]; NaN where unreachable), and the singular and unreachable masks (N, 2, 2, 2)."""
     T = check_poses(T_base_tool0, "T_base_tool0").reshape(-1, 4, 4)
-    T_root_tool = inv(model.chain.T_base_root) @ T
-    th, singular = _opw_branches(model, T_root_tool, tol or SingularityTolerances())
-    q = [wrap_angle((th[k] + off) * sgn) for k, (off, sgn) in
-         enumerate(zip(model.opw.offsets, model.opw.signs, strict=True))]
-    q[2] = q[1] + wrap_angle(q[2] - q[1])                                # FANUC J3 in (-π, π]
-    unreachable = np.broadcast_to(np.isnan(sum(q)), singular.shape)
-    return q, singular, unreachable
+    T_root_tool = np.ascontiguousarray(inv(model.chain.T_base_root) @ T)
+    return solve_branches(T_root_tool, *opw_vectors(model, tol))
 
 
 @dataclass(frozen=True)
@@ -185,11 +97,7 @@ def ik_branches(model: RobotModel, T_base_tool0: ArrayLike,
     elbow (the same numbering as :func:`ik`)."""
     q, singular, unreachable = _principal_solutions(model, T_base_tool0, tol)
     n = len(singular)
-    out = np.empty((n, 2, 2, 2, 6))
-    for k in range(6):
-        out[..., k] = q[k]
-    out[unreachable] = np.nan
-    return BranchSolutions(q=out.reshape(n, N_BRANCHES, 6),
+    return BranchSolutions(q=np.moveaxis(q, 0, -1).reshape(n, N_BRANCHES, 6),
                            unreachable=unreachable.reshape(n, N_BRANCHES).copy(),
                            singular=singular.reshape(n, N_BRANCHES).copy())
 

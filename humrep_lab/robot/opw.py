@@ -1,12 +1,11 @@
-"""Compiled closed-form OPW solution of one pose and one arm (Brandstötter et al. 2014).
+"""Compiled closed-form OPW inverse kinematics of the M-20iA (Brandstötter et al. 2014).
 
-The per-pose twin of :mod:`humrep_lab.robot.analytic_ik`, for code that solves poses one by one
-inside a compiled loop: the placement search (:mod:`humrep_lab.mapping.evaluate`) evaluates
-~100 placements of ~15–600 frames, where vectorized numpy spends its time in per-call overhead,
-not arithmetic. The vectorized module stays the one to use on pose stacks: its SIMD
-transcendental functions make it ~1.5× faster than this scalar code on 10,000 poses. The two
-follow the same formulas step by step and are tested equal (tests/robot/test_opw.py) on random,
-singular and unreachable poses.
+The one implementation of the analytic solution: :func:`solve_branches` gives all 8 principal
+branches of a pose stack (what :mod:`humrep_lab.robot.analytic_ik` builds its 64 turn slots
+and status bits from), :func:`solve_arm` one arm of one pose, for compiled loops such as the
+placement search (:mod:`humrep_lab.mapping.evaluate`, ~100 evaluations of 15–600 frames,
+where vectorized numpy spent its time in per-call overhead). Values shared by the branches of
+a pose (wrist centre, per shoulder side the arm angles) are computed once.
 
 Conventions: poses are ``base_link`` → ``tool0`` (the OPW root, see
 ``RobotModel.chain.T_base_root``); an *arm* is (shoulder, elbow), 0/1 each; the two wrist
@@ -14,24 +13,34 @@ solutions of an arm are returned as rows 0 (θ5 ≥ 0 in OPW angles) and 1 (the 
 θ4 + π, −θ5, θ6 − π). Joints are URDF radians, each wrapped into (−π, π] except J3, which is
 θ2 + the FANUC J3 = θ3 − θ2 wrapped into (−π, π].
 
-Parameter vectors (:func:`opw_vectors`): ``geometry = (a1, a2, b, c1, c2, c3, c4)`` m,
-``offsets``/``signs`` (6,), ``tol = (wrist |sin θ5|, shoulder m, elbow 1 − |cos|)``.
+Parameter vectors (:func:`opw_vectors`): ``geometry = (a1, a2, b, c1, c2, c3, c4, atan2(a2,
+c3))`` m (and rad), ``offsets``/``signs`` (6,), ``tol = (wrist |sin θ5|, shoulder m, elbow
+1 − |cos|)``.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from humrep_lab.robot.analytic_ik import SingularityTolerances
 from humrep_lab.robot.model import OPWParameters, RobotModel
 
 Array = NDArray[np.float64]
 TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class SingularityTolerances:
+    """Where a solution counts as singular (each default stated once, here)."""
+
+    wrist: float = 1e-6      # |sin θ5| below this: J4 and J6 axes aligned
+    shoulder: float = 1e-6   # m, wrist centre distance from the J1 axis
+    elbow: float = 1e-9      # 1 - |cos| of the elbow angle: arm fully stretched or folded
 
 
 def opw_vectors(model: RobotModel, tol: SingularityTolerances | None = None
@@ -43,7 +52,8 @@ def opw_vectors(model: RobotModel, tol: SingularityTolerances | None = None
 @functools.lru_cache(maxsize=8)
 def _vectors(prm: OPWParameters, tol: SingularityTolerances
              ) -> tuple[Array, Array, Array, Array]:
-    return (np.array([prm.a1, prm.a2, prm.b, prm.c1, prm.c2, prm.c3, prm.c4]),
+    return (np.array([prm.a1, prm.a2, prm.b, prm.c1, prm.c2, prm.c3, prm.c4,
+                      math.atan2(prm.a2, prm.c3)]),
             np.asarray(prm.offsets, dtype=float), np.asarray(prm.signs, dtype=float),
             np.array([tol.wrist, tol.shoulder, tol.elbow]))
 
@@ -77,8 +87,8 @@ def _wrist_centre(T: Array, geometry: Array) -> tuple[float, float, float, float
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _shoulder(geometry: Array, nx1: float, tmp1: float, tmp2: float, tmp3: float,
-              shoulder: int) -> tuple[float, float, float, float, float, float]:
-    """Per shoulder side: (θ1, sin θ1, cos θ1, α, acos β, cos of the elbow angle)."""
+              shoulder: int) -> tuple[float, float, float, float, float, float, float]:
+    """Per shoulder side: (θ1, sin θ1, cos θ1, α, acos β, cos and acos of the elbow angle)."""
     a1, a2, c2, c3 = geometry[0], geometry[1], geometry[4], geometry[5]
     kappa2 = a2 * a2 + c3 * c3
     if shoulder == 0:
@@ -93,16 +103,15 @@ def _shoulder(geometry: Array, nx1: float, tmp1: float, tmp2: float, tmp3: float
     sq = math.sqrt(s2)
     cos_b = (s2 + c2 * c2 - kappa2) / (2.0 * sq * c2) if sq > 0.0 else math.nan
     cos_e = (s2 - c2 * c2 - kappa2) / (2.0 * c2 * math.sqrt(kappa2))
-    return th1, math.sin(th1), math.cos(th1), alpha, _acos(cos_b), cos_e
+    return th1, math.sin(th1), math.cos(th1), alpha, _acos(cos_b), cos_e, _acos(cos_e)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _arm(T: Array, geometry: Array, offsets: Array, signs: Array, tol: Array,
          th1: float, s1: float, co1: float, alpha: float, acb: float, cos_e: float,
-         rho: float, elbow: int, out: Array) -> tuple[bool, bool]:
+         ace: float, rho: float, elbow: int, out: Array) -> tuple[bool, bool]:
     """Both wrist solutions of one (shoulder, elbow) into ``out`` (2, 6): see solve_arm."""
-    ace = _acos(cos_e)
-    off3 = math.atan2(geometry[1], geometry[5])
+    off3 = geometry[7]
     if elbow == 0:
         th2, th3 = alpha - acb, ace - off3
     else:
@@ -151,6 +160,37 @@ def solve_arm(T: Array, geometry: Array, offsets: Array, signs: Array, tol: Arra
     wrist (J4 ∥ J6), the shoulder (wrist centre on the J1 axis) and a stretched or folded elbow.
     """
     nx1, tmp1, tmp2, tmp3, rho = _wrist_centre(T, geometry)
-    th1, s1, co1, alpha, acb, cos_e = _shoulder(geometry, nx1, tmp1, tmp2, tmp3, shoulder)
-    return _arm(T, geometry, offsets, signs, tol, th1, s1, co1, alpha, acb, cos_e, rho,
+    th1, s1, co1, alpha, acb, cos_e, ace = _shoulder(geometry, nx1, tmp1, tmp2, tmp3, shoulder)
+    return _arm(T, geometry, offsets, signs, tol, th1, s1, co1, alpha, acb, cos_e, ace, rho,
                 elbow, out)
+
+
+@njit(cache=True, error_model="numpy")
+def solve_branches(T_root_tool: Array, geometry: Array, offsets: Array, signs: Array,
+                   tol: Array) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
+    """The 8 principal solutions of N poses ``base_link → tool0`` (N, 4, 4).
+
+    Returns joints **joint-major** (6, N, 2 wrist, 2 shoulder, 2 elbow) URDF rad (NaN where
+    unreachable; joint-major so that per-joint arrays are contiguous for the slot assembly),
+    and the singular and unreachable masks (N, 2, 2, 2).
+    """
+    n = T_root_tool.shape[0]
+    q = np.empty((6, n, 2, 2, 2))
+    singular = np.zeros((n, 2, 2, 2), dtype=np.bool_)
+    unreachable = np.zeros((n, 2, 2, 2), dtype=np.bool_)
+    two = np.empty((2, 6))
+    for i in range(n):
+        T = T_root_tool[i]
+        nx1, tmp1, tmp2, tmp3, rho = _wrist_centre(T, geometry)
+        for s in range(2):
+            th1, s1, co1, alpha, acb, cos_e, ace = _shoulder(geometry, nx1, tmp1, tmp2, tmp3,
+                                                             s)
+            for e in range(2):
+                ok, sing = _arm(T, geometry, offsets, signs, tol, th1, s1, co1, alpha, acb,
+                                cos_e, ace, rho, e, two)
+                for w in range(2):
+                    for k in range(6):
+                        q[k, i, w, s, e] = two[w, k]
+                    singular[i, w, s, e] = sing
+                    unreachable[i, w, s, e] = not ok
+    return q, singular, unreachable

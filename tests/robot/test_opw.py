@@ -1,4 +1,5 @@
-"""The compiled per-pose OPW solver (robot.opw) against the vectorized analytic IK and FK."""
+"""The compiled OPW solver (robot.opw): one arm at a time (what the placement search calls)
+agrees with all branches at once (what the analytic IK is built from), and reproduces the pose."""
 
 from __future__ import annotations
 
@@ -49,25 +50,20 @@ def poses():
     return np.concatenate([fk(MODEL, q), far, fk(MODEL, wrist)])
 
 
-def test_equals_the_vectorized_ik_on_random_unreachable_and_singular_poses(poses):
+def test_one_arm_at_a_time_equals_all_branches(poses):
     q, ok, sing = solve_all(poses)
     ref = ik_branches(MODEL, poses)
     np.testing.assert_array_equal(~ok, ref.unreachable)
-    np.testing.assert_array_equal(sing[ok], ref.singular[ok])
+    np.testing.assert_array_equal(sing, ref.singular)
     assert sing[-50:].any(axis=1).all()                       # every θ5 = 0 pose is flagged
-    assert np.isnan(q[~ok]).all()
-    # same formulas, different transcendental routines: equal to a few ulps of π, except
-    # where an angle sits on the ±π wrap (then one is the other + 2π)
-    d = q[ok] - ref.q[ok]
-    d = d - 2.0 * np.pi * np.round(d / (2.0 * np.pi))
-    assert np.abs(d).max() < 1e-12
+    assert not ok[3000:3020].any() and np.isnan(q[~ok]).all()
+    np.testing.assert_array_equal(q, ref.q)                   # the same code, bit for bit
 
 
 def test_every_reachable_solution_reproduces_the_pose(poses):
     q, ok, _ = solve_all(poses)
-    sol = q[ok]
     target = np.broadcast_to(poses[:, None], (*ok.shape, 4, 4))[ok]
-    np.testing.assert_allclose(fk(MODEL, sol), target, atol=1e-9)
+    np.testing.assert_allclose(fk(MODEL, q[ok]), target, atol=1e-9)
 
 
 def test_turn_zero_convention():
