@@ -25,7 +25,7 @@ from humrep_lab.geometry import inv, make_pose, rot_z
 from humrep_lab.mapping.cost import ExponentialCost
 from humrep_lab.mapping.paths import select_wrist, unwrap_path, wrist_flips
 from humrep_lab.robot.model import RobotModel
-from humrep_lab.robot.opw import opw_vectors, solve_arm
+from humrep_lab.robot.opw import opw_vectors, reach_margin_pose, solve_arm
 
 Array = NDArray[np.float64]
 
@@ -105,26 +105,12 @@ def _max(a: float, b: float) -> float:
     return math.nan if math.isnan(a) or math.isnan(b) else max(a, b)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _reach_pose(T: Array, geometry: Array, side: int) -> float:
-    """Reach margin (m) of one pose ``T`` (4, 4) in ``base_link`` for one shoulder side."""
-    a1, a2, b, c1, c2, c3, c4 = (geometry[0], geometry[1], geometry[2], geometry[3],
-                                 geometry[4], geometry[5], geometry[6])
-    cx = T[0, 3] - c4 * T[0, 2]
-    cy = T[1, 3] - c4 * T[1, 2]
-    d = cx * cx + cy * cy - b * b
-    nx = (math.sqrt(d) if d >= 0.0 else math.nan) - a1 + 2.0 * a1 * side
-    s = math.hypot(nx, T[2, 3] - c4 * T[2, 2] - c1)
-    kappa = math.hypot(a2, c3)
-    return min(c2 + kappa - s, s - abs(c2 - kappa))
-
-
 @njit(cache=True, error_model="numpy")
 def _reach_stack(T_root: Array, geometry: Array) -> Array:
     out = np.empty((T_root.shape[0], 2))
     for i in range(T_root.shape[0]):
         for side in range(2):
-            out[i, side] = _reach_pose(T_root[i], geometry, side)
+            out[i, side] = reach_margin_pose(T_root[i], geometry, side)
     return out
 
 
@@ -215,7 +201,7 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
                 done[a] = True
             if not reach_done[shoulder]:
                 for i in range(M):
-                    reach_f[shoulder, i] = _reach_pose(T[i], geometry, shoulder)
+                    reach_f[shoulder, i] = reach_margin_pose(T[i], geometry, shoulder)
                 reach_done[shoulder] = True
             select_wrist(arms[a, :, 0], arms[a, :, 1], arm_flips[a], b >> 2, raw)
             unwrap_path(raw, lower, upper, path)

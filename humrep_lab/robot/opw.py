@@ -73,8 +73,8 @@ def _acos(x: float) -> float:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _wrist_centre(T: Array, geometry: Array) -> tuple[float, float, float, float, float]:
-    """Shared by every branch of a pose: (nx1, tmp1, tmp2, tmp3, |c_xy|) of the wrist centre."""
+def _centre(T: Array, geometry: Array) -> tuple[float, float, float, float, float]:
+    """Wrist centre of ``T``: (cx, cy, cx² + cy², horizontal reach nx1, height above J2)."""
     a1, b, c1, c4 = geometry[0], geometry[2], geometry[3], geometry[6]
     cx = T[0, 3] - c4 * T[0, 2]
     cy = T[1, 3] - c4 * T[1, 2]
@@ -82,7 +82,27 @@ def _wrist_centre(T: Array, geometry: Array) -> tuple[float, float, float, float
     rho2 = cx * cx + cy * cy
     d = rho2 - b * b
     nx1 = (math.sqrt(d) if d >= 0.0 else math.nan) - a1
-    return nx1, math.atan2(cy, cx), math.atan2(b, nx1 + a1), cz - c1, math.sqrt(rho2)
+    return cx, cy, rho2, nx1, cz - c1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _wrist_centre(T: Array, geometry: Array) -> tuple[float, float, float, float, float]:
+    """Shared by every branch of a pose: (nx1, tmp1, tmp2, tmp3, |c_xy|) of the wrist centre."""
+    cx, cy, rho2, nx1, tmp3 = _centre(T, geometry)
+    return (nx1, math.atan2(cy, cx), math.atan2(geometry[2], nx1 + geometry[0]), tmp3,
+            math.sqrt(rho2))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def reach_margin_pose(T: Array, geometry: Array, shoulder: int) -> float:
+    """Distance (m) of the wrist centre of ``T`` (4, 4, ``base_link`` → ``tool0``) inside the
+    reachable shell of one shoulder side; negative when out of reach (too far or too close),
+    and continuous, so an optimizer can be steered back into the workspace."""
+    a1, a2, c2, c3 = geometry[0], geometry[1], geometry[4], geometry[5]
+    _, _, _, nx1, dz = _centre(T, geometry)
+    s = math.hypot(nx1 + 2.0 * a1 * shoulder, dz)
+    kappa = math.hypot(a2, c3)
+    return min(c2 + kappa - s, s - abs(c2 - kappa))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
