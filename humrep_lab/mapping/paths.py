@@ -7,7 +7,8 @@ swap is detected from frame-to-frame distances of the wrist-0 labels). Joint ang
 unwrapped over time (FANUC convention for J3) and each joint's path is shifted by a whole number
 of turns to sit best inside its limits.
 
-The per-path kernels (:func:`follow_wrist`, :func:`unwrap_path`) are compiled (numba): the
+The per-path kernels (:func:`wrist_flips`, :func:`select_wrist`, :func:`unwrap_path`) are
+compiled (numba): the
 placement search calls them inside its compiled evaluation (:mod:`mapping.evaluate`), once per
 placement and branch. :func:`follow_branches` and :func:`unwrap_into_limits` apply them to
 stacks of paths.
@@ -61,15 +62,6 @@ def select_wrist(A: Array, B: Array, flipped: NDArray[np.bool_], start: int, out
         use_b = flipped[i] != (start == 1)
         for k in range(6):
             out[i, k] = B[i, k] if use_b else A[i, k]
-
-
-@njit(cache=True, error_model="numpy")
-def follow_wrist(A: Array, B: Array, start: int, out: Array) -> None:
-    """The path (M, 6) into ``out`` that starts with wrist ``start`` (0: ``A``, 1: ``B``) of
-    one arm, A/B (M, 6) its wrist-0/wrist-1 labelled solutions, and keeps the wrist continuous."""
-    flipped = np.empty(A.shape[0], dtype=np.bool_)
-    wrist_flips(A, B, flipped)
-    select_wrist(A, B, flipped, start, out)
 
 
 @njit(cache=True, error_model="numpy")
@@ -129,13 +121,15 @@ def unwrap_path(path: Array, lower: Array, upper: Array, out: Array) -> None:
 def _follow_stack(q8: Array) -> Array:
     out = np.empty_like(q8)
     half = q8.shape[2] // 2
+    flipped = np.empty(q8.shape[1], dtype=np.bool_)
+    path = np.empty((q8.shape[1], 6))
     for b in range(q8.shape[0]):
         for a in range(half):
             A = np.ascontiguousarray(q8[b, :, a])
             B = np.ascontiguousarray(q8[b, :, a + half])
-            path = np.empty_like(A)
+            wrist_flips(A, B, flipped)
             for start in range(2):
-                follow_wrist(A, B, start, path)
+                select_wrist(A, B, flipped, start, path)
                 out[b, :, a + half * start] = path
     return out
 
