@@ -294,7 +294,8 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     full = FlangeMotion.from_humerus(times, T_MC_H, T_EE_H)
     evals = 0
 
-    refine = _motion_at(full, times, _subsample(n, rate, s.refine_rate_hz))
+    refine_idx = _subsample(n, rate, s.refine_rate_hz)
+    refine = _motion_at(full, times, refine_idx)
     candidates: list[tuple[Array, int]] = [(np.asarray(x, float), int(b)) for x, b in seeds]
     if warm_start is not None:
         x_w, b_w = ((warm_start.x, warm_start.branch) if isinstance(warm_start, MappingResult)
@@ -340,7 +341,7 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     # method: add the frame pairs where the full-rate speed is near or over the allowed peak
     # (and each joint's extreme position) to the sampled frames and re-solve there, warm;
     # polish at the full rate only if that does not suffice.
-    idx = _subsample(n, rate, s.refine_rate_hz)
+    idx = refine_idx
     u_allowed = s.max_utilisation - s.utilisation_margin
     for _ in range(s.exchange_rounds):
         if _key(ev, s)[0] == 0.0:
