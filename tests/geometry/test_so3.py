@@ -287,13 +287,26 @@ def test_prop_exp_inverts_log(w):
 # --- average_rotations -----------------------------------------------------------------------
 
 
+def _chordal_mean_tolerance(R: np.ndarray, wts: np.ndarray | None = None) -> float:
+    """Error bound of two implementations of the chordal mean: both take the top eigenvector of
+    M = Σ wᵢ qᵢqᵢᵀ (4×4), whose rounding error is ~ n·eps·‖M‖ and is amplified by 1/gap, the gap
+    between its two largest eigenvalues (Davis–Kahan). A factor 10 covers the different
+    summation orders and eigen-solvers (LAPACK builds differ between machines)."""
+    w = np.ones(len(R)) if wts is None else wts
+    q = Rotation.from_matrix(R).as_quat()
+    M = (w[:, None, None] * q[:, :, None] * q[:, None, :]).sum(axis=0)
+    ev = np.linalg.eigvalsh(M)
+    return 10 * len(R) * np.finfo(float).eps * ev[-1] / (ev[-1] - ev[-2])
+
+
 def test_average_matches_scipy_mean(rng):
     R = Rotation.random(40, rng=rng).as_matrix()
     wts = rng.uniform(0.1, 2.0, size=40)
     assert_allclose(average_rotations(R), Rotation.from_matrix(R).mean().as_matrix(),
-                    rtol=0, atol=1e-14)
+                    rtol=0, atol=_chordal_mean_tolerance(R))
     assert_allclose(average_rotations(R, wts),
-                    Rotation.from_matrix(R).mean(weights=wts).as_matrix(), rtol=0, atol=1e-14)
+                    Rotation.from_matrix(R).mean(weights=wts).as_matrix(), rtol=0,
+                    atol=_chordal_mean_tolerance(R, wts))
     assert_rotation(average_rotations(R))
 
 
