@@ -35,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     from humrep_lab.motion import cli as motion_cli
     from humrep_lab.program import cli as program_cli
     from humrep_lab.robot import cli as robot_cli
+    from humrep_lab.session import cli as session_cli
     from humrep_lab.verify import cli as verify_cli
     from humrep_lab.verify import report_cli
 
@@ -49,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     verify_cli.register(sub)
     report_cli.register(sub)
     demo.register(sub)
+    session_cli.register(sub)
     return parser
 
 
