@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     from humrep_lab.program import cli as program_cli
     from humrep_lab.robot import cli as robot_cli
     from humrep_lab.session import cli as session_cli
+    from humrep_lab.tui import cli as tui_cli
     from humrep_lab.verify import cli as verify_cli
     from humrep_lab.verify import report_cli
 
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     report_cli.register(sub)
     demo.register(sub)
     session_cli.register(sub)
+    tui_cli.register(sub)
     return parser
 
 

@@ -11,17 +11,6 @@ import sys
 from pathlib import Path
 
 
-def _handlers(lab: bool) -> dict:
-    from humrep_lab.session.offline_steps import HANDLERS
-
-    handlers = dict(HANDLERS)
-    if lab:
-        from humrep_lab.session.lab_steps import HANDLERS as LAB
-
-        handlers.update(LAB)
-    return handlers
-
-
 def _print_event(ev) -> None:
     if ev.kind == "step_started":
         print(f"[{ev.step}] started (attempt {ev.data.get('attempt')})", file=sys.stderr)
@@ -38,32 +27,14 @@ def _print_event(ev) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from humrep_lab.session.engine import Engine, ProtocolConsent
-    from humrep_lab.session.protocol import load_protocol
-    from humrep_lab.session.store import SessionStore
+    from humrep_lab.session.launch import open_session
 
-    if args.resume:
-        store = SessionStore.open(args.resume)
-        protocol = load_protocol(store.protocol_path())
-    else:
-        protocol = load_protocol(args.protocol)
-        store = SessionStore.create(args.sessions, args.name or protocol.name, protocol,
-                                    operator=args.operator, specimen=args.specimen,
-                                    lab="sim" if args.sim else (args.host or "offline"))
-    steps = protocol.steps()
-    needs_lab = any(s.kind in ("connect", "upload", "run", "calibrate_frames",
-                               "digitize_humerus", "refine") for s in steps)
-    if needs_lab and not (args.sim or args.host):
-        from humrep_lab.errors import InputFormatError
-
-        raise InputFormatError("this protocol uses instruments", field="--sim/--host",
-                               expected="--sim (the simulated lab) or --host H")
-    instruments = None
-    if needs_lab:
-        from humrep_lab.session.lab_steps import open_instruments
-
-        instruments = open_instruments(sim=args.sim, host=args.host, store=store)
-    consent = ProtocolConsent(granted=protocol.robot_consent == "granted" or args.confirm)
-    engine = Engine(store, steps, _handlers(needs_lab), consent=consent, instruments=instruments)
+    ses = open_session(protocol=args.protocol, resume=args.resume, sessions_root=args.sessions,
+                       name=args.name, operator=args.operator, specimen=args.specimen,
+                       sim=args.sim, host=args.host)
+    store, instruments = ses.store, ses.instruments
+    consent = ProtocolConsent(granted=ses.protocol.robot_consent == "granted" or args.confirm)
+    engine = Engine(store, ses.steps, ses.handlers, consent=consent, instruments=instruments)
     if not args.json:
         engine.subscribe(_print_event)
         print(f"session {store.root}", file=sys.stderr)
@@ -145,7 +116,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--confirm", action="store_true",
                    help="consent to every robot motion of this run (headless)")
     p.add_argument("--json", action="store_true", help="print one JSON line")
-    p.set_defaults(func=_run_checked)
+    p.set_defaults(func=_run)
 
     pc = sub.add_parser("protocol", help="protocol files")
     psub = pc.add_subparsers(dest="protocol_command", metavar="SUBCOMMAND", required=True)
@@ -160,12 +131,3 @@ def register(sub: argparse._SubParsersAction) -> None:
     st.add_argument("session", metavar="SESSION_DIR")
     st.add_argument("--json", action="store_true", help="print one JSON line")
     st.set_defaults(func=_status)
-
-
-def _run_checked(args: argparse.Namespace) -> int:
-    from humrep_lab.errors import InputFormatError
-
-    if (args.protocol is None) == (args.resume is None):
-        raise InputFormatError("give a protocol or --resume SESSION_DIR (one of them)",
-                               field="PROTOCOL")
-    return _run(args)

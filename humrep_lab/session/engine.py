@@ -262,6 +262,9 @@ class Engine:
         """Abort from any thread: the controller's ABORT goes out now; the step stops next."""
         self._abort_reason = reason
         self._abort.set()
+        cancel = getattr(self.consent, "cancel", None)   # an open question is answered "no"
+        if cancel is not None:
+            cancel()
         ctrl = self.instruments.controller
         if ctrl is not None:
             try:
