@@ -5,9 +5,6 @@ MotionProgram -> Session at the robot -> Verification. SI units (m, rad, s) insi
 ``T_a_b`` (pose of frame b expressed in frame a) as (..., 4, 4) arrays.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("humrep-lab")
-except PackageNotFoundError:  # running from a source tree that was not installed
-    __version__ = "0.0.0+unknown"
+__version__ = "0.1.0"
+"""The package version, stated once: pyproject.toml reads it from here (setuptools ``attr:``),
+so ``humrep --version`` needs no ``importlib.metadata`` look-up (≈ 50 ms of every start)."""

@@ -12,14 +12,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import time
 from importlib import resources
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from humrep_lab.errors import InputFormatError
-from humrep_lab.motion.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from humrep_lab.motion.trajectory import Trajectory
 
 
 def bundled_trial() -> Path:
@@ -29,11 +33,14 @@ def bundled_trial() -> Path:
 
 def tracker_view(times: np.ndarray, q: np.ndarray, T_EE_H: np.ndarray,
                  rng: np.random.Generator, rate_hz: float = 100.0, clock_rate: float = 1.002,
-                 noise_m: float = 1e-4, noise_rad: float = np.radians(0.05)) -> Trajectory:
+                 noise_m: float = 1e-4, noise_rad: float = math.radians(0.05)) -> Trajectory:
     """The humerus of a joint run (robot base frame) as a tracker would record it: sampled at
     ``rate_hz`` on a clock running ``clock_rate`` times too fast, with isotropic position and
     orientation noise. A stand-in until the simulated tracker exists."""
+    import numpy as np
+
     from humrep_lab.geometry import exp_so3, interpolate_poses, make_pose
+    from humrep_lab.motion.trajectory import Trajectory
     from humrep_lab.robot import fk, m20ia
 
     T = fk(m20ia(), q, T_EE_H)
@@ -47,11 +54,13 @@ def tracker_view(times: np.ndarray, q: np.ndarray, T_EE_H: np.ndarray,
 
 def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
     """Run the chain and write its outputs into ``out_dir``; returns the summary."""
+    import numpy as np
+
     from humrep_lab.mapping.report import write_outputs
     from humrep_lab.mapping.sweep import map_toolframes
     from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
-    from humrep_lab.motion.cli import ConvertSettings, prepare
     from humrep_lab.motion.io import read_trajectory, write_trajectory
+    from humrep_lab.motion.prepare import ConvertSettings, prepare
     from humrep_lab.program.motion_program import build_program, to_tp
     from humrep_lab.verify.report import trial_report
     from humrep_lab.verify.verification import verify, write_verification
@@ -128,6 +137,9 @@ def _demo(args: argparse.Namespace) -> int:
     if args.toolframes <= 0 or args.toolframes % 3:
         raise InputFormatError(f"{args.toolframes}", field="--toolframes",
                                expected="a positive multiple of 3 (3 clamp positions)")
+    from humrep_lab.kernels import notify_if_compiling
+
+    notify_if_compiling()
     summary = run_demo(Path(args.out), args.toolframes)
     if args.json:
         print(json.dumps(summary))

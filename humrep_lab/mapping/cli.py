@@ -6,17 +6,21 @@ import argparse
 import json
 import sys
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from humrep_lab.cliargs import number
 from humrep_lab.errors import HumrepError, InputFormatError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 _tolerance = number(float, minimum=0, what="a tolerance >= 0")
 
 
 def _toolframes(args: argparse.Namespace, humerus_length: float
                 ) -> tuple[np.ndarray, tuple[str, ...]]:
+    import numpy as np
+
     from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
     from humrep_lab.motion.formats.seed import read_tool_frames
 
@@ -52,6 +56,9 @@ def _progress(label: str):
 
 
 def _map(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from humrep_lab.kernels import notify_if_compiling
     from humrep_lab.mapping.optimize import apply_tolerance
     from humrep_lab.mapping.report import read_warm_start, write_outputs
     from humrep_lab.mapping.sweep import SweepResult, check_trial, map_toolframes
@@ -62,6 +69,7 @@ def _map(args: argparse.Namespace) -> int:
     check_trial(traj, path)
     T_EE_H, labels = _toolframes(args, traj.humerus_length_or_default)
     warm = read_warm_start(args.warm_start) if args.warm_start else None
+    notify_if_compiling()
     sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels, warm_start=warm,
                            progress=_progress("mapping"))
     if args.pos_tol_mm or args.rot_tol_deg:
@@ -97,8 +105,10 @@ def _map(args: argparse.Namespace) -> int:
 
 
 def _library(args: argparse.Namespace) -> int:
+    from humrep_lab.kernels import notify_if_compiling
     from humrep_lab.mapping.library import map_library
 
+    notify_if_compiling()
     report = map_library(Path(args.trials), Path(args.out), n_toolframes=args.toolframes,
                          jobs=args.jobs, side=args.side)
     s = report["summary"]

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 
 from humrep_lab.mapping.evaluate import FlangeMotion, evaluate, flange_in_base
 from humrep_lab.robot.kinematics import jacobian
@@ -107,6 +106,8 @@ class GradientProblem:
         feasible."""
         x0 = np.asarray(x0, float)
         r = np.array([radius_rad, radius_m, radius_m, radius_m])
+        from scipy.optimize import minimize  # only here: 0.4 s of every `humrep map` start
+
         res = minimize(lambda x: self.state(x).f, x0, bounds=list(zip(x0 - r, x0 + r, strict=True)),
                        jac=lambda x: self.state(x).grad, method="SLSQP",
                        constraints=[{"type": "ineq", "fun": lambda x: self.state(x).g,

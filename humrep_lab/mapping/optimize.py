@@ -39,7 +39,6 @@ from humrep_lab.mapping.evaluate import (
     placement_pose,
 )
 from humrep_lab.mapping.gradient import GradientProblem
-from humrep_lab.mapping.tolerance import shave_peaks
 from humrep_lab.robot.kinematics import fk
 from humrep_lab.robot.limits import (
     acceleration_utilisation,
@@ -452,6 +451,8 @@ def apply_tolerance(result: MappingResult, T_MC_H: Array, *, pos_tol_mm: float,
                     rot_tol_deg: float, model: RobotModel | None = None) -> MappingResult:
     """Shave the joint-speed peaks of a mapping within a humerus pose tolerance (see
     :mod:`humrep_lab.mapping.tolerance`); placement and branch stay, the report is redone."""
+    from humrep_lab.mapping.tolerance import shave_peaks  # scipy's LP solver: only when used
+
     t0 = time.perf_counter()
     model = model or m20ia()
     s = result.settings

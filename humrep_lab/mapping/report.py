@@ -13,7 +13,7 @@ from humrep_lab.fileio import atomic_write
 from humrep_lab.mapping.optimize import JOINTS, MappingResult, settings_dict
 from humrep_lab.mapping.sweep import SweepResult
 from humrep_lab.motion.formats.seed import write_joint_table, write_joints
-from instruments.fanuc.units import to_xyzwpr
+from humrep_lab.robot.conventions import to_xyzwpr
 
 SUFFIXES = (".smoothFrames.txt", "._V3D.c3d.txt", ".txt", ".csv", ".parquet", ".amc", ".c3d")
 

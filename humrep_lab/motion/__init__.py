@@ -1,5 +1,10 @@
-"""Motion data: the Trajectory type, readers and writers, activities, smoothing, augmentation."""
+"""Motion data: the Trajectory type, readers and writers, activities, smoothing, augmentation.
 
-from humrep_lab.motion.trajectory import Trajectory
+``Trajectory`` is imported on first use, so that ``humrep_lab.motion.cli`` (the command-line
+registration) can be imported without numpy.
+"""
 
+from humrep_lab.lazy import lazy_exports
+
+__getattr__, __dir__ = lazy_exports(__name__, {"Trajectory": "trajectory"})
 __all__ = ["Trajectory"]

@@ -17,116 +17,19 @@ import argparse
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from humrep_lab import __version__
 from humrep_lab.cliargs import number
 from humrep_lab.errors import InputFormatError
-from humrep_lab.motion.activities import (
-    activity_of,
-    activity_window,
-    parse_activity,
-    settings_for,
-    window,
-    window_frames,
-)
-from humrep_lab.motion.progression import remove_progression
-from humrep_lab.motion.trajectory import Trajectory
+from humrep_lab.motion.settings import AUTO, PROVENANCE_KEY, ConvertSettings
 
-AUTO = -1   # ``--augment`` without a value: the activity's default ramp length
-PROVENANCE_KEY = "humrep_provenance"   # Parquet schema-metadata key / CSV comment key
+if TYPE_CHECKING:
+    import numpy as np
 
+    from humrep_lab.motion.trajectory import Trajectory
 
-# -- the conversion pipeline (pure; also used by the benchmark) ---------------------------------
-@dataclass(frozen=True)
-class ConvertSettings:
-    """What ``humrep motion convert`` does, in order: window → remove progression → resample →
-    smooth → augment.
-
-    ``start_s``/``end_s`` (s, trajectory clock) override the activity's event window;
-    ``activity`` overrides the one in the trajectory's metadata; ``rate_hz`` resamples
-    (``None``: keep); ``augment`` is ramp frames per side (0: none, ``AUTO``: the activity's).
-    """
-
-    start_s: float | None = None
-    end_s: float | None = None
-    activity: str | None = None
-    rate_hz: float | None = None
-    smooth: bool = False
-    augment: int = 0
-    remove_progression: bool = False
-
-
-def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, dict[str, Any]]:
-    """Apply ``settings`` to ``traj``; returns the result and a provenance record (JSON-able)."""
-    from humrep_lab.motion.augmentation import augment
-    from humrep_lab.motion.kinematics import resample
-    from humrep_lab.motion.smoothing import smooth_gaussian
-
-    ops: list[dict[str, Any]] = []
-    if settings.activity is not None:
-        act = parse_activity(settings.activity)
-        traj = traj.replace(activity=settings.activity)
-    else:
-        act = activity_of(traj)
-    act_settings = settings_for(act)
-
-    if settings.start_s is not None or settings.end_s is not None:
-        traj = window(traj, settings.start_s, settings.end_s)
-        ops.append({"op": "window", "start_s": settings.start_s, "end_s": settings.end_s,
-                    "frames": len(traj)})
-    else:
-        start, end = activity_window(traj, act)
-        if (start, end) != (0, len(traj)):
-            traj = window_frames(traj, start, end)
-            ops.append({"op": "activity_window", "activity": act.value,
-                        "margin_frames": act_settings.margin_frames, "frames": len(traj)})
-
-    if settings.remove_progression:
-        traj, v = remove_progression(traj)
-        ops.append({"op": "remove_progression", "velocity_m_s": [round(float(c), 6) for c in v],
-                    "note": "constant horizontal velocity removed: accelerations unchanged"})
-
-    if settings.rate_hz is not None:
-        rate = settings.rate_hz
-        if not (math.isfinite(rate) and rate > 0):
-            raise InputFormatError(f"{rate!r}", field="--rate", expected="a rate > 0 Hz")
-        traj = resample(traj, rate)
-        ops.append({"op": "resample", "rate_hz": rate, "method": "linear position, slerp",
-                    "frames": len(traj)})
-
-    n_aug = act_settings.augment_frames if settings.augment == AUTO else settings.augment
-    if n_aug < 0:
-        raise InputFormatError(f"{settings.augment!r}", field="--augment",
-                               expected="a number of frames >= 0")
-    if settings.augment == AUTO and n_aug == 0:
-        raise InputFormatError(
-            f"activity {act.value} has no default ramp length", field="--augment",
-            expected="an explicit number of frames (e.g. --augment 30)")
-
-    if settings.smooth:
-        # before a ramp the ends must keep their velocity: odd-reflection padding
-        pad_mode = "odd" if n_aug > 0 else act_settings.pad_mode
-        traj = smooth_gaussian(traj, act_settings.gauss_window, act_settings.pad_length,
-                               act_settings.pad_removal, pad_mode)
-        ops.append({"op": "smooth", "method": "gaussian",
-                    "window": act_settings.gauss_window, "sigma": act_settings.gauss_window / 5,
-                    "pad_length": act_settings.pad_length,
-                    "pad_removal": act_settings.pad_removal, "pad_mode": pad_mode,
-                    "frames": len(traj)})
-
-    if n_aug > 0:
-        traj = augment(traj, n_aug)
-        ops.append({"op": "augment", "frames_per_side": n_aug, "profile": "cubic velocity",
-                    "frames": len(traj)})
-
-    provenance = {"humrep_lab_version": __version__, "command": "humrep motion convert",
-                  "activity": act.value, "settings": asdict(settings), "operations": ops}
-    return traj, provenance
+__all__ = ["AUTO", "PROVENANCE_KEY", "ConvertSettings", "register", "summarize"]
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -155,6 +58,8 @@ def _write(traj: Trajectory, out: Path, provenance: Mapping[str, Any]) -> str:
 
 
 def _range(x: np.ndarray, scale: float = 1.0) -> list[float] | None:
+    import numpy as np
+
     x = np.asarray(x, dtype=float)
     if x.size == 0 or not np.isfinite(x).any():
         return None
@@ -163,6 +68,9 @@ def _range(x: np.ndarray, scale: float = 1.0) -> list[float] | None:
 
 def summarize(traj: Trajectory) -> dict[str, Any]:
     """The ``info`` record of a trajectory (JSON-able; unknown values are ``None``)."""
+    import numpy as np
+
+    from humrep_lab.motion.activities import activity_of
     from humrep_lab.motion.kinematics import humerus_elevation, kinematics
 
     act = activity_of(traj)
@@ -236,6 +144,8 @@ _OUT_SUFFIXES = (".smoothframes.txt", ".csv", ".parquet")
 
 
 def _convert(args: argparse.Namespace) -> int:
+    from humrep_lab.motion.prepare import prepare
+
     out = Path(args.out)
     if not out.name.lower().endswith(_OUT_SUFFIXES):
         raise InputFormatError(f"unknown output format {out.name!r}", field="--out",
@@ -271,6 +181,8 @@ _frames = number(int, minimum=0, what="a number of frames >= 0")
 
 
 def _activity_arg(text: str) -> str:
+    from humrep_lab.motion.activities import parse_activity
+
     try:
         parse_activity(text)
     except InputFormatError as exc:

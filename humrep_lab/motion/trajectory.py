@@ -21,13 +21,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from humrep_lab.geometry import check_poses
+from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
 
 Array = NDArray[np.float64]
 Side = Literal["right", "left"]
 
-DEFAULT_HUMERUS_LENGTH_M = 0.30
-"""Bone length (m) used where a trial does not record one (an adult humerus, GH centre to the
-epicondyle midpoint; the CMU/HDM05/pyomeca subjects here measure 0.25–0.33 m)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,17 +7,16 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from humrep_lab import __version__
 from humrep_lab.errors import InputFormatError
-from humrep_lab.fileio import atomic_write
-from humrep_lab.motion.trajectory import DEFAULT_HUMERUS_LENGTH_M
+from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
 
 
 def _mapping_source(source: Path, args: argparse.Namespace):
     """(name, times, q, T_EE_H, humerus_length, mapping_json or None) from a mapping folder,
     a ``.joints.parquet`` or a ``.joints.txt`` (with --rate, --toolframe, --humerus-length)."""
+    import numpy as np
+
     from humrep_lab.motion.formats.seed import read_joint_table, read_joints, read_tool_frames
 
     report, jpath = None, source
@@ -62,6 +61,7 @@ def _program(args: argparse.Namespace) -> int:
     if len(args.items) != 1:
         raise InputFormatError(f"{len(args.items)} inputs", field="MAPPING_DIR_OR_JOINTS",
                                expected="one mapping folder or joints file")
+    from humrep_lab.fileio import atomic_write
     from humrep_lab.program.motion_program import ProgramSettings, build_program, to_tp
     from instruments.fanuc.ls import program_name, save_ls, validate
 
@@ -129,6 +129,8 @@ def _check(path: Path) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from humrep_lab.geometry import log_so3
     from humrep_lab.motion.formats.seed import read_joint_table, write_joint_table
     from humrep_lab.robot import fk, m20ia

@@ -13,13 +13,17 @@ import argparse
 import json
 import math
 import sys
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from humrep_lab.errors import InputFormatError
 
+if TYPE_CHECKING:
+    import numpy as np
+
 
 def _numbers(text: str, n: int, option: str, what: str) -> np.ndarray:
+    import numpy as np
+
     parts = [p.strip() for p in text.split(",")]
     try:
         values = [float(p) for p in parts]
@@ -42,6 +46,8 @@ def _is_float(text: str) -> bool:
 
 
 def _fk(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from humrep_lab.robot import fanuc_to_urdf, fk, m20ia
 
     q = _numbers(args.joints, 6, "--joints", "J1..J6")
@@ -55,8 +61,10 @@ def _fk(args: argparse.Namespace) -> int:
 
 
 def _ik(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from humrep_lab.robot import OUT_OF_LIMITS, SINGULAR, UNREACHABLE, ik, m20ia
-    from instruments.fanuc.units import from_xyzwpr
+    from humrep_lab.robot.conventions import from_xyzwpr
 
     pose = _numbers(args.pose, 6, "--pose", "X,Y,Z mm and W,P,R deg")
     sol = ik(m20ia(), from_xyzwpr(pose))

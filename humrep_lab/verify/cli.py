@@ -10,17 +10,19 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from humrep_lab.cliargs import number
 from humrep_lab.errors import InputFormatError
-from humrep_lab.verify.metrics import GOAL_OF
-from humrep_lab.verify.signals import VARIABLES
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def _read_mapping(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(T_R_MC, T_EE_H) from a ``<name>.mapping.json``."""
+    import numpy as np
+
     try:
         data = json.loads(path.read_text())
         T_R_MC = np.array(data["placement"]["T_R_MC"], dtype=float)
@@ -101,6 +103,8 @@ def run(args: argparse.Namespace) -> int:
 
     from humrep_lab.motion.activities import Activity, activity_of, parse_activity
     from humrep_lab.motion.io import read_trajectory
+    from humrep_lab.verify.metrics import GOAL_OF
+    from humrep_lab.verify.signals import VARIABLES
     from humrep_lab.verify.verification import verify, write_verification
 
     settings = settings_from_args(args)

@@ -13,7 +13,6 @@ import argparse
 from pathlib import Path
 
 from humrep_lab.errors import InputFormatError
-from humrep_lab.verify.report import find_verification_dirs, library_report, trial_report
 
 
 def trial_name(root: Path, directory: Path) -> str:
@@ -30,6 +29,8 @@ def trial_name(root: Path, directory: Path) -> str:
 def run_report(root: str | Path, out: str | Path | None = None) -> tuple[Path, int]:
     """Write every trial report and the library report; return the library ``index.html``
     and the number of trials."""
+    from humrep_lab.verify.report import find_verification_dirs, library_report, trial_report
+
     root = Path(root)
     out_dir = Path(out) if out is not None else root / "report"
     if out_dir.exists() and not out_dir.is_dir():

@@ -36,7 +36,7 @@ from humrep_lab.motion.formats._text import (
 )
 from humrep_lab.motion.formats.v3d import parse_trial_name
 from humrep_lab.motion.trajectory import Side, Trajectory
-from instruments.fanuc.units import from_xyzwpr, to_xyzwpr
+from humrep_lab.robot.conventions import from_xyzwpr, to_xyzwpr
 
 Array = NDArray[np.float64]
 
@@ -154,27 +154,37 @@ JOINT_TABLE_COLUMNS = ("t", "q1", "q2", "q3", "q4", "q5", "q6")
 def write_joint_table(path: str | Path, times: ArrayLike, q: ArrayLike,
                       extra: dict[str, ArrayLike] | None = None) -> None:
     """Write ``t, q1..q6`` (s, rad URDF) and optional extra columns as Parquet, atomically."""
-    import pandas as pd
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from humrep_lab.motion.formats.table import float64_column
 
     q = np.asarray(q, dtype=float)
     columns = {"t": np.asarray(times, dtype=float),
                **{f"q{k + 1}": q[:, k] for k in range(6)}, **(extra or {})}
+    lengths = {len(np.asarray(v).reshape(-1)) for v in columns.values()}
+    if len(lengths) != 1:
+        raise ValueError(f"joint table columns of different lengths {sorted(lengths)}")
+    table = pa.table({k: float64_column(v) for k, v in columns.items()})
     with atomic_path(path) as tmp:
-        pd.DataFrame(columns).to_parquet(tmp, index=False)
+        pq.write_table(table, tmp)
 
 
 def read_joint_table(path: str | Path) -> tuple[Array, Array]:
     """(times (N,) s, joints (N, 6) rad URDF) from a Parquet joint table."""
-    import pandas as pd
+    import pyarrow as pa
 
+    from humrep_lab.motion.formats.table import float64_values, read_parquet_table
+
+    if not Path(path).exists():
+        raise InputFormatError("no such file", path=path)
     try:
-        frame = pd.read_parquet(path, columns=list(JOINT_TABLE_COLUMNS))
-    except FileNotFoundError:
-        raise InputFormatError("no such file", path=path) from None
-    except (OSError, KeyError, ValueError) as exc:
+        table = read_parquet_table(path, JOINT_TABLE_COLUMNS)
+        cols = [float64_values(table.column(c)) for c in JOINT_TABLE_COLUMNS]
+    except (OSError, KeyError, ValueError, pa.ArrowException) as exc:
         raise InputFormatError(f"not a joint trajectory ({exc})", path=path,
                                expected="Parquet columns t, q1..q6") from None
-    return frame["t"].to_numpy(float), frame[list(JOINT_TABLE_COLUMNS[1:])].to_numpy(float)
+    return cols[0], np.stack(cols[1:], axis=1).reshape(-1, 6)
 
 
 # -- tool frames ------------------------------------------------------------------------

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab import __version__
 from humrep_lab.errors import InputFormatError
@@ -260,6 +260,40 @@ def read_csv(path: str | Path, *, side: Side | None = None) -> Trajectory:
 
 
 # -- Parquet ------------------------------------------------------------------------------
+def float64_column(values: ArrayLike):
+    """A float64 Arrow array of ``values`` (NaN stays NaN, not null), built from the buffer:
+    ``pyarrow.array`` would import pandas (≈ 0.35 s of every command's start) to check whether
+    ``values`` is a pandas object."""
+    import pyarrow as pa
+
+    x = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    return pa.Array.from_buffers(pa.float64(), len(x), [None, pa.py_buffer(x)])
+
+
+def float64_values(column) -> Array:
+    """A (chunked) Arrow numeric column as a float64 numpy vector (nulls: NaN). float64 chunks
+    without nulls are read from their buffer: ``to_numpy`` would import pandas (≈ 0.35 s)."""
+    import pyarrow as pa
+
+    parts = []
+    for chunk in getattr(column, "chunks", [column]):
+        if chunk.null_count == 0 and pa.types.is_float64(chunk.type):
+            parts.append(np.frombuffer(chunk.buffers()[1], dtype=np.float64, count=len(chunk),
+                                       offset=chunk.offset * 8))
+        else:
+            parts.append(chunk.to_numpy(zero_copy_only=False).astype(float))
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def read_parquet_table(path: str | Path, columns: Sequence[str] | None = None):
+    """The Arrow table of a Parquet file (``columns``: only those), read without
+    ``pyarrow.dataset`` (which ``pyarrow.parquet.read_table`` imports, with pandas)."""
+    import pyarrow.parquet as pq
+
+    with pq.ParquetFile(path) as f:
+        return f.read(columns=None if columns is None else list(columns))
+
+
 def write_parquet(traj: Trajectory, path: str | Path, *,
                   metadata: Mapping[str, str] | None = None) -> None:
     """Write ``traj`` as Parquet: float64 columns, metadata JSON under schema key ``humrep``.
@@ -271,7 +305,7 @@ def write_parquet(traj: Trajectory, path: str | Path, *,
 
     names, vals, meta = to_columns(traj)
     extra = _extra(metadata, meta)
-    table = pa.table({n: pa.array(vals[:, i], type=pa.float64()) for i, n in enumerate(names)})
+    table = pa.table({n: float64_column(vals[:, i]) for i, n in enumerate(names)})
     table = table.replace_schema_metadata(
         {PARQUET_KEY: json.dumps(meta).encode(),
          **{k.encode(): v.encode() for k, v in extra.items()}})
@@ -282,13 +316,12 @@ def write_parquet(traj: Trajectory, path: str | Path, *,
 def read_parquet(path: str | Path, *, side: Side | None = None) -> Trajectory:
     """Read our Parquet file (see the module docstring)."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
     path = Path(path)
     if not path.is_file():
         raise InputFormatError("no such file", path=path)
     try:
-        table = pq.read_table(path)
+        table = read_parquet_table(path)
     except (pa.ArrowException, OSError, ValueError) as e:
         raise InputFormatError(f"not a readable Parquet file ({e})", path=path) from None
     raw = (table.schema.metadata or {}).get(PARQUET_KEY)
@@ -307,6 +340,6 @@ def read_parquet(path: str | Path, *, side: Side | None = None) -> Trajectory:
         if not (pa.types.is_floating(col.type) or pa.types.is_integer(col.type)):
             raise InputFormatError(f"column type {col.type}", path=path, field=name,
                                    expected="float64")
-        cols.append(col.to_numpy(zero_copy_only=False).astype(float))
+        cols.append(float64_values(col))
     vals = np.stack(cols, axis=1) if cols else np.zeros((table.num_rows, 0))
     return from_columns(table.column_names, vals, meta, path=path, lines=None, side=side)

@@ -1,0 +1,38 @@
+"""Settings and defaults of the motion stage that the command line needs to build its parser.
+
+Kept free of numpy (standard library only) so that ``humrep --help`` and the argument parsing
+of every command stay fast; the modules that compute with them re-export them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+DEFAULT_HUMERUS_LENGTH_M = 0.30
+"""Bone length (m) used where a trial does not record one (an adult humerus, GH centre to the
+epicondyle midpoint; the CMU/HDM05/pyomeca subjects here measure 0.25–0.33 m)."""
+
+AUTO = -1
+"""``ConvertSettings.augment`` (``--augment`` without a value): the activity's default ramp."""
+
+PROVENANCE_KEY = "humrep_provenance"
+"""Parquet schema-metadata key / CSV comment key of a converted trial's provenance record."""
+
+
+@dataclass(frozen=True)
+class ConvertSettings:
+    """What ``humrep motion convert`` does, in order: window → remove progression → resample →
+    smooth → augment (:func:`humrep_lab.motion.prepare.prepare`).
+
+    ``start_s``/``end_s`` (s, trajectory clock) override the activity's event window;
+    ``activity`` overrides the one in the trajectory's metadata; ``rate_hz`` resamples
+    (``None``: keep); ``augment`` is ramp frames per side (0: none, ``AUTO``: the activity's).
+    """
+
+    start_s: float | None = None
+    end_s: float | None = None
+    activity: str | None = None
+    rate_hz: float | None = None
+    smooth: bool = False
+    augment: int = 0
+    remove_progression: bool = False
