@@ -19,7 +19,8 @@ HEAVY = ("numpy", "scipy", "pandas", "pyarrow", "numba", "matplotlib", "ezc3d", 
          "nlopt", "mcap", "rerun", "textual")
 STAGE_CLIS = ("humrep_lab.cli", "humrep_lab.robot.cli", "humrep_lab.motion.cli",
               "humrep_lab.mapping.cli", "humrep_lab.program.cli", "humrep_lab.verify.cli",
-              "humrep_lab.verify.report_cli", "humrep_lab.demo", "humrep_lab.motion.settings")
+              "humrep_lab.verify.report_cli", "humrep_lab.demo", "humrep_lab.motion.settings",
+              "humrep_lab.session.cli", "humrep_lab.tui.cli")
 # command lines parsed (not run): every command and the options whose types run at parse time
 ARGVS = (
     ["map", "t.parquet", "--out", "o", "--toolframes", "36", "--pos-tol-mm", "1"],
