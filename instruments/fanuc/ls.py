@@ -249,7 +249,9 @@ def _motion_text(m: Motion, n: int, positions: Mapping[int, Position]) -> list[s
 
 def _position_lines(pos: Position) -> list[str]:
     head = f'P[{pos.index}:"{pos.comment}"]{{' if pos.comment else f"P[{pos.index}]{{"
-    frames = f"   UF : {int(pos.uframe)}, UT : {int(pos.utool)},"
+    uf = "F" if pos.uframe is None else int(pos.uframe)
+    ut = "F" if pos.utool is None else int(pos.utool)
+    frames = f"   UF : {uf}, UT : {ut},"
     if isinstance(pos, JointPosition):
         v = pos.joints_deg
         body = [frames,
@@ -262,7 +264,12 @@ def _position_lines(pos: Position) -> list[str]:
                                     for i, k in enumerate("XYZ")) + ",",
                 "   " + ",   ".join(f"{k} ={_fmt_coord(v[i + 3])} deg"
                                     for i, k in enumerate("WPR"))]
-    return [head, "   GP1:", *body, "};"]
+    if pos.extended:
+        body[-1] += ","
+        body.append("   " + ",   ".join(f"E{i + 1}={_fmt_coord(x)} {unit}"
+                                        for i, (x, unit) in enumerate(pos.extended)))
+    others = [ln for g, lines in pos.groups for ln in (f"   GP{g}:", *(f"\t{t}" for t in lines))]
+    return [head, "   GP1:", *body, *others, "};"]
 
 
 def _check_position(key: int, pos: Position) -> None:
@@ -367,6 +374,8 @@ _ATTR_RE = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*;\s*\Z")
 _TCD_ITEM = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(\S*)\Z")
 _PREFIX = re.compile(r"\s*(\w*)\s*:(.*)\Z", re.S)
 _CONT = re.compile(r"\s*:(.*)\Z", re.S)
+_READ_NAME = re.compile(r"[A-Za-z_\-][A-Za-z0-9_\-]*")   # what controllers write (-BCKEDT-, _TMP)
+_UNTAUGHT = re.compile(r"\*+\Z")                          # '*' or '********': never taught
 _SPEED_RE = re.compile(r"(\d{1,12}(?:\.\d*)?|\.\d+)(%|msec|sec|mm/sec|deg/sec|cm/min|inch/min)\Z",
                        re.I)
 _REG_SPEED = re.compile(r"A?R\[[^\]]*\](%|msec|sec|mm/sec|deg/sec|cm/min|inch/min)\Z", re.I)
@@ -488,9 +497,10 @@ class _Parser:
     def prog(self, line: tuple[int, str]) -> tuple[str, str]:
         n, raw = line
         m = _PROG_RE.match(raw.strip())
-        if not m or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", m.group(1)):
+        if not m or not _READ_NAME.fullmatch(m.group(1)):
             raise self.err(f"{raw.strip()!r} is not a program line", n, "/PROG",
-                           "'/PROG  NAME' with letters, digits and _ starting with a letter")
+                           "'/PROG  NAME' with letters, digits, _ and - (what we write starts "
+                           "with a letter; controller-made names may start with _ or -)")
         return m.group(1).upper(), m.group(2) or ""
 
     def attr(self, lines: list[tuple[int, str]]) -> tuple[str, str, dict[str, str]]:
@@ -563,20 +573,20 @@ class _Parser:
             if s.startswith("//"):                # commented-out line, kept verbatim
                 out.append((n, s[:-1].rstrip() if s.endswith(";") else s))
                 continue
-            if not s.endswith(";"):
-                toks = _split_top(s, None)
-                if not (toks and len(toks) == 2 and toks[0] == "C"):
-                    raise self.err(f"{s[:60]!r} does not end with ' ;'", n, "line end")
+            # a statement without its ' ;' goes on over continuation lines ':  ...' (no line
+            # number): the second line of a circular move, or a long line the controller wrapped
+            while not s.endswith(";"):
                 nxt = lines[i] if i < len(lines) else None
                 m2 = _CONT.match(nxt[1]) if nxt else None
                 if nxt is None or m2 is None:
-                    raise self.err("circular motion: its second line is missing", n, "C",
-                                   "a next line ':  P[n] speed termination ;'")
+                    toks = _split_top(s, None)
+                    if toks and len(toks) == 2 and toks[0] == "C":
+                        raise self.err("circular motion: its second line is missing", n, "C",
+                                       "a next line ':  P[n] speed termination ;'")
+                    raise self.err(f"{s[:60]!r} does not end with ' ;'", n, "line end",
+                                   "' ;' or a continuation line ':  ...' next")
                 i += 1
-                s2 = m2.group(1).strip()
-                if not s2.endswith(";"):
-                    raise self.err(f"{s2[:60]!r} does not end with ' ;'", nxt[0], "line end")
-                s = f"{s} {s2}"
+                s = f"{s} {m2.group(1).strip()}".rstrip()
             out.append((n, s[:-1].rstrip()))
         return out
 
@@ -681,8 +691,8 @@ class _Parser:
 
     # /POS -------------------------------------------------------------------------------------
 
-    def value(self, key: str, text: str, n: int, where: str) -> float:
-        want = "mm" if key in "XYZ" else "deg"
+    def value(self, key: str, text: str, n: int, where: str, want: str | None = None) -> float:
+        want = want or ("mm" if key in "XYZ" else "deg")
         m = _VALUE_UNIT.match(text)
         if not m:
             raise self.err(f"{text[:40]!r} is not a value", n, f"{where}.{key}",
@@ -691,7 +701,7 @@ class _Parser:
         if unit is not None and unit != want:
             raise self.err(f"{key} in {unit}", n, f"{where}.{key}",
                            f"{want} (linear axes are not supported)" if key[0] == "J" else want)
-        if value == "*":
+        if _UNTAUGHT.match(value):
             return math.nan
         if not _NUM_RE.match(value):
             raise self.err(f"{value!r} is not a number", n, f"{where}.{key}",
@@ -702,21 +712,35 @@ class _Parser:
               end_line: int) -> Position:
         _, index, comment = head
         where = f"P[{index}]"
-        found: dict[str, float | int | str] = {}
-        groups = 0
+        found: dict[str, float | int | str | None] = {}
+        extended: dict[int, tuple[float, str]] = {}
+        others: dict[int, list[str]] = {}       # GP2.. lines, verbatim (not modelled)
+        group, gp1 = 0, False
         for n, raw in lines:
             s = raw.strip()
             if not s:
                 continue
-            g = re.fullmatch(r"GP(\d+)\s*:(.*)", s, re.I | re.S)
+            g = re.fullmatch(r"GP(\d{1,2})\s*:(.*)", s, re.I | re.S)
             if g:
-                if g.group(1) != "1" or groups:
-                    raise self.err(f"motion group GP{g.group(1)} is not supported", n, where,
-                                   "one group, GP1")
-                groups += 1
+                k = int(g.group(1))
+                if k > 1 and not gp1:
+                    raise self.err(f"motion group GP{k} before GP1", n, where,
+                                   "GP1: first (the robot), then GP2:, GP3: ...")
+                if k < 1 or k == group or k in others or (k == 1 and group):
+                    raise self.err(f"motion group GP{g.group(1)} out of order or repeated", n,
+                                   where, "GP1: first, then GP2:, GP3: ... once each")
+                group, gp1 = k, gp1 or k == 1
+                if k > 1:
+                    others[k] = []
                 s = g.group(2).strip()
                 if not s:
                     continue
+            if group > 1:
+                if _split_top(s, ",") is None:
+                    raise self.err(f"unbalanced quotes or brackets in {s[:60]!r}", n,
+                                   f"{where} GP{group}")
+                others[group].append(s)
+                continue
             items = _split_top(s, ",")
             if items is None:
                 raise self.err(f"unbalanced quotes or brackets in {s[:60]!r}", n, where)
@@ -731,7 +755,8 @@ class _Parser:
                 if key in found:
                     raise self.err(f"{key} given twice", n, f"{where}.{key}")
                 if key in ("UF", "UT"):
-                    found[key] = self.int_(text, n, f"{where}.{key}")
+                    found[key] = (None if text.strip().upper() == "F"
+                                  else self.int_(text, n, f"{where}.{key}"))
                 elif key == "CONFIG":
                     if not (len(text) >= 2 and text[0] == text[-1] == "'"):
                         raise self.err(f"{text!r} is not a quoted CONFIG", n, f"{where}.CONFIG",
@@ -739,9 +764,17 @@ class _Parser:
                     found[key] = text[1:-1].strip()
                 elif re.fullmatch(r"J[1-6]|[XYZWPR]", key):
                     found[key] = self.value(key, text, n, where)
-                elif re.fullmatch(r"E\d+|J\d+", key):
+                elif re.fullmatch(r"E\d{1,2}", key):
+                    e = int(key[1:])
+                    m_e = _VALUE_UNIT.match(text)
+                    unit = (m_e.group(2) if m_e else None) or "mm"
+                    if e < 1 or e in extended:
+                        raise self.err(f"extended axis {key} repeated or numbered 0", n,
+                                       f"{where}.{key}")
+                    extended[e] = (self.value(key, text, n, where, unit), unit)
+                elif re.fullmatch(r"J\d+", key):
                     raise self.err(f"axis {key} is not supported", n, f"{where}.{key}",
-                                   "J1..J6 or X, Y, Z, W, P, R of one 6-axis robot")
+                                   "J1..J6 (extended axes of group 1 as E1, E2, ...)")
                 else:
                     raise self.err(f"unknown entry {key!r}", n, where,
                                    "UF, UT, CONFIG, J1..J6, X, Y, Z, W, P, R")
@@ -751,23 +784,29 @@ class _Parser:
         has_c = any(k in found for k in cart)
         if has_j and has_c:
             raise self.err("joint and Cartesian values mixed", end_line, where)
-        if groups == 0:
+        if not gp1:
             raise self.err("no GP1: group", end_line, where, "'GP1:' before the values")
+        if sorted(extended) != list(range(1, len(extended) + 1)):
+            raise self.err(f"extended axes {sorted(extended)} are not E1..En", end_line, where)
+        ext = tuple(extended[k] for k in sorted(extended))
+        grp = tuple((k, tuple(v)) for k, v in sorted(others.items()))
         names = joints if has_j or not has_c else cart
         for k in ("UF", "UT", *names):
             if k not in found:
                 raise self.err(f"{k} is missing", end_line, where)
-        vals = tuple(float(found[k]) for k in names)
-        uf, ut = int(found["UF"]), int(found["UT"])
+        vals = tuple(float(found[k]) for k in names)  # type: ignore[arg-type]
+        uf, ut = found["UF"], found["UT"]
         if has_c:
             if "CONFIG" not in found:
                 raise self.err("Cartesian position without CONFIG", end_line, where,
                                "CONFIG : 'N U T, 0, 0, 0'")
             return CartesianPosition(index, vals, config=str(found["CONFIG"]),  # type: ignore[arg-type]
-                                     uframe=uf, utool=ut, comment=comment)
+                                     uframe=uf, utool=ut, comment=comment,  # type: ignore[arg-type]
+                                     extended=ext, groups=grp)
         if "CONFIG" in found:
             raise self.err("CONFIG in a joint position", end_line, f"{where}.CONFIG")
-        return JointPosition(index, vals, uframe=uf, utool=ut, comment=comment)  # type: ignore[arg-type]
+        return JointPosition(index, vals, uframe=uf, utool=ut, comment=comment,  # type: ignore[arg-type]
+                             extended=ext, groups=grp)
 
     def pos(self, lines: list[tuple[int, str]]) -> dict[int, Position]:
         out: dict[int, Position] = {}
@@ -914,16 +953,28 @@ class _Findings:
         self.items.append(Problem(line, field, message, "warning"))
 
 
+_CALL = re.compile(r"(?:.*[,\s])?CALL\s+([^\s(;]+)", re.I)
+_MOTION_P_REF = re.compile(r"(?<![A-Za-z])P\[\s*(\d{1,9})\s*[:\]]")
+AFTER_CALL = "CALL"
+"""Frame state after ``CALL X``: X may have set UTOOL_NUM/UFRAME_NUM, so it is unknown."""
+
+
 def _frame_state(body: Iterable[Motion | Instruction],
                  state: dict[str, int | str | None]) -> dict[str, int | str | None]:
-    """UFRAME_NUM/UTOOL_NUM after running ``body`` ("?" = set from a register)."""
+    """UFRAME_NUM/UTOOL_NUM after running ``body`` ("?" = set from a register,
+    :data:`AFTER_CALL` = unknown after a ``CALL``)."""
     state = dict(state)
     for item in body:
         if isinstance(item, Instruction):
-            m = _FRAME_SET.match(item.text)
+            text = item.text.strip()
+            if text.startswith(("!", "//")):
+                continue
+            m = _FRAME_SET.match(text)
             if m:
                 v = m.group(2).strip()
                 state[m.group(1).upper()] = int(v) if _INT_RE.match(v) else "?"
+            elif _CALL.match(text):
+                state = dict.fromkeys(state, AFTER_CALL)
     return state
 
 
@@ -994,7 +1045,13 @@ def validate(program: TPProgram, *, limits: JointLimits | None = None,
     try:
         check_program_name(program.name, max_length=max_name_length)
     except InputFormatError as exc:
-        f.error(0, "name", exc.problem)
+        if (program.name[:1] in "_-" and _READ_NAME.fullmatch(program.name)
+                and len(program.name) <= max_name_length):
+            f.warn(0, "name", f"{program.name!r} is a controller-made name (starts with "
+                   f"{program.name[0]!r}); humrep writes only names A-Z, 0-9, _ starting with "
+                   "a letter, so it will not save this program under it")
+        else:
+            f.error(0, "name", exc.problem)
     if '"' in program.comment or not program.comment.isascii():
         f.error(0, "COMMENT", f"{program.comment!r} has '\"' or non-ASCII characters")
 
@@ -1010,6 +1067,11 @@ def validate(program: TPProgram, *, limits: JointLimits | None = None,
         for idx in (m.via, m.position):
             if idx is not None:
                 first_use.setdefault(idx, n)
+    for n, item in enumerate(body, 1):     # register-speed/-termination moves use their P[] too
+        if isinstance(item, Instruction) and _MOTION_START.match(item.text):
+            for ref in _MOTION_P_REF.findall(item.text):
+                first_use.setdefault(int(ref), n)
+    first_use = dict(sorted(first_use.items(), key=lambda kv: kv[1]))
     by_index: dict[int, list[int]] = {}
     for key, pos in program.positions.items():
         by_index.setdefault(pos.index, []).append(key)
@@ -1023,19 +1085,38 @@ def validate(program: TPProgram, *, limits: JointLimits | None = None,
             f.error(line, where, "position index must be >= 1")
         if not pos.comment.isascii() or any(c in pos.comment for c in '"]\r\n'):
             f.error(line, f"{where} comment", f"{pos.comment!r} has '\"', ']' or non-ASCII")
+        used = pos.index in first_use
         if isinstance(pos, JointPosition):
             v = np.asarray(pos.joints_deg, dtype=float)
+            if not used and not np.isfinite(v).all():
+                f.warn(0, where, "untaught (*) but no motion uses it")
             for j in range(6):
                 if not math.isfinite(v[j]):
-                    f.error(line, f"{where}.J{j + 1}", "value unset (*) or not finite")
+                    if used:
+                        f.error(line, f"{where}.J{j + 1}", "value unset (* / untaught) or not "
+                                "finite: a motion moves to it")
                 elif v[j] < lo[j] - _SEGMENT_ATOL_DEG or v[j] > hi[j] + _SEGMENT_ATOL_DEG:
                     f.error(line, f"{where}.J{j + 1}",
                             f"J{j + 1} = {v[j]:.6f} deg is outside {lo[j]:.3f}..{hi[j]:.3f} deg")
         else:
             if not all(math.isfinite(x) for x in pos.xyzwpr):
-                f.error(line, where, "Cartesian value unset (*) or not finite")
+                if used:
+                    f.error(line, where, "Cartesian value unset (* / untaught) or not finite: "
+                            "a motion moves to it")
+                else:
+                    f.warn(0, where, "untaught (*) but no motion uses it")
             else:
                 _check_cartesian(pos, where, line, f, limits, tools)
+    beyond = [p.index for p in program.positions.values() if p.extended or p.groups]
+    if beyond:
+        f.warn(first_use.get(beyond[0], 0), "/POS", "extended axes (E1..) or motion groups "
+               f"other than GP1 in {sorted(beyond)[:10]} are kept but not checked: the checks "
+               "are for a single M-20iA (group 1, J1..J6) only")
+    extra_groups = [k + 1 for k, g in enumerate(program.default_group.split(",")[1:], 1)
+                    if g.strip() not in ("*", "")]
+    if extra_groups:
+        f.warn(0, "DEFAULT_GROUP", f"{program.default_group!r} also moves group(s) "
+               f"{extra_groups}, which are not checked (a single M-20iA: group 1 only)")
     unused = sorted(set(by_index) - set(first_use))
     if unused:
         f.warn(0, "/POS", f"positions not used by any motion: {unused[:10]}"
@@ -1064,6 +1145,7 @@ def validate(program: TPProgram, *, limits: JointLimits | None = None,
     off_itp: list[int] = []
     unknown_start: list[int] = []
     frame_warned = False
+    call_warned = False
     flow_lines: list[int] = []
     for n, item in enumerate(body, 1):
         if isinstance(item, Instruction):
@@ -1121,6 +1203,15 @@ def validate(program: TPProgram, *, limits: JointLimits | None = None,
                         f.warn(n, key, f"{key} is not set before this motion; the controller's "
                                "current frame is used")
                         frame_warned = True
+                elif active == AFTER_CALL:
+                    if not call_warned:
+                        f.warn(n, key, "frame unknown after a CALL (the called program may set "
+                               "UTOOL_NUM/UFRAME_NUM): UF/UT of the positions not checked until "
+                               "they are set again")
+                        call_warned = True
+                elif getattr(pos, attr) is None:
+                    f.warn(n, key, f"P[{idx}] has {label} : F (no frame recorded): the frame "
+                           f"in force ({key}={active}) is not compared")
                 elif active != "?" and getattr(pos, attr) != active:
                     f.error(n, key, f"P[{idx}] has {label} : {getattr(pos, attr)} in /POS but "
                             f"{key}={active} is in force")

@@ -21,25 +21,36 @@ MotionKind = Literal["J", "L", "C"]
 
 @dataclass(frozen=True)
 class JointPosition:
-    """``P[index]`` in joint representation: six joints in deg, controller convention."""
+    """``P[index]`` in joint representation: six joints in deg, controller convention.
+
+    ``uframe``/``utool`` None: ``UF : F``/``UT : F`` in the file (no frame recorded, as
+    controllers write for untaught positions); untaught values are NaN. ``extended``: extended
+    axes of group 1 (``E1=...``) as (value, unit); ``groups``: other motion groups (``GP2:``...)
+    as (group number, their lines verbatim). Both are kept, not modelled: see ``validate``.
+    """
 
     index: int
     joints_deg: tuple[float, float, float, float, float, float]
-    uframe: int = 0
-    utool: int = 1
+    uframe: int | None = 0
+    utool: int | None = 1
     comment: str = ""
+    extended: tuple[tuple[float, str], ...] = ()
+    groups: tuple[tuple[int, tuple[str, ...]], ...] = ()
 
 
 @dataclass(frozen=True)
 class CartesianPosition:
-    """``P[index]`` in Cartesian representation: X, Y, Z mm and W, P, R deg, with CONFIG."""
+    """``P[index]`` in Cartesian representation: X, Y, Z mm and W, P, R deg, with CONFIG
+    (``uframe``, ``utool``, ``extended``, ``groups`` as in :class:`JointPosition`)."""
 
     index: int
     xyzwpr: tuple[float, float, float, float, float, float]
     config: str = "N U T, 0, 0, 0"
-    uframe: int = 0
-    utool: int = 1
+    uframe: int | None = 0
+    utool: int | None = 1
     comment: str = ""
+    extended: tuple[tuple[float, str], ...] = ()
+    groups: tuple[tuple[int, tuple[str, ...]], ...] = ()
 
 
 Position = JointPosition | CartesianPosition

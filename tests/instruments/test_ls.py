@@ -201,7 +201,8 @@ def test_ros_industrial_style_sample() -> None:
     assert parse_ls(write_ls(p, created=WHEN)) == p
     report = validate(p)
     assert report.ok
-    assert {w.field for w in report.warnings} == {"motion", "control flow"}
+    # the move after `CALL ROS_RESET` cannot know the frame the called program left
+    assert {w.field for w in report.warnings} == {"motion", "control flow", "UFRAME_NUM"}
 
 
 def test_cartesian_sample_with_config_and_circular_move() -> None:
@@ -286,7 +287,7 @@ MALFORMED = [
      "P[1].J2", "J2 in mm"),
     ("missing joint", mutate(",   J6=   10.000000 deg\n};", "\n};"), "};", "P[1]",
      "J6 is missing"),
-    ("group", mutate("   GP1:", "   GP2:"), "   GP2:", "P[1]", "GP2 is not supported"),
+    ("group", mutate("   GP1:", "   GP2:"), "   GP2:", "P[1]", "GP2 before GP1"),
     ("duplicate P", mutate("P[2]{", "P[1]{"), "P[1]{\n   GP1:\n   UF : 0, UT : 1,\n   J1=    1",
      "P[1]", "P[1] is defined twice"),
     ("unclosed P", mutate("};\n/END", "/END"), "P[2]{", "P[2]", "not closed"),
@@ -343,11 +344,15 @@ def test_parser_accepts_speed_and_option_variants() -> None:
 # --- fuzzing: nothing but InputFormatError escapes ------------------------------------------
 
 SAMPLES = [BASE, write_ls(rich(), created=WHEN),
-           *(f.read_text(encoding="latin-1") for f in sorted(DATA.glob("*.LS")))]
+           *(f.read_text(encoding="latin-1") for f in sorted(DATA.glob("*.LS"))),
+           *(f.read_text(encoding="latin-1") for f in sorted(DATA.glob("exports/*.LS")))]
 TOKENS = ["P[", "]", "[", ";", ":", "{", "}", "}; ", "/", "//", "/MN", "/POS", "\n", "\r", "\t",
           "*", "'", '"', ",", "=", "CNT", "FINE", "sec", "msec", "%", "mm/sec", "ACC", "C ",
           "J ", "L ", "PR[", "GP1:", "GP2:", "UF : ", "J1=", "X =", "1e999", "-", ".", "9" * 12,
-          "R[", "CONFIG : '", "\ufeff", "é", ""]
+          "R[", "CONFIG : '", "\ufeff", "é", "",
+          # the forms of real controller exports (tests/instruments/data/exports/)
+          "\n    :  ", "    :", "********", "UF : F", "UT : F", "GP3:", "E1=", "E2=", " mm",
+          "CALL ", "R[2]sec", "R[1]%", "_", "/PROG  -X-"]
 
 
 @st.composite
