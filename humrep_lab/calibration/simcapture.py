@@ -1,0 +1,92 @@
+"""Constructed calibration captures with a known answer (tests, benchmarks, ``--sim``).
+
+A small stand-in for the simulated lab until the controller and tracker simulators are wired:
+the robot rests at each station of a plan, a 16-LED hemisphere on the flange is seen by a
+tracker whose pose in the robot frame is the *truth*, every marker coordinate gets Gaussian
+noise, markers facing away from the camera are lost, and the tracker reports the hemisphere's
+6D pose by Kabsch on the markers it saw (as the real tracker does). The truth is returned
+separately and never written into the capture.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from humrep_lab.calibration.capture import FrameCapture
+from humrep_lab.geometry import exp_so3, make_pose, rot_y, rot_z
+from humrep_lab.geometry.fits import kabsch
+from humrep_lab.robot import fk, m20ia
+
+Array = NDArray[np.float64]
+
+
+def hemisphere_markers(n_rings: tuple[int, ...] = (1, 5, 10), radius_m: float = 0.05
+                       ) -> tuple[Array, Array]:
+    """A hemisphere body: markers (K, 3) m and outward normals (K, 3) in its frame HS.
+
+    The dome axis is HS z; ring i sits at polar angle ``i·90°/len(n_rings)`` (the first ring
+    with one marker is the pole). Default: 1 + 5 + 10 = 16 LEDs on a 50 mm radius (the study's
+    16-LED hemisphere).
+    """
+    pts = []
+    for i, count in enumerate(n_rings):
+        polar = np.radians(90.0 * i / len(n_rings))
+        az = 2 * np.pi * (np.arange(count) + 0.5 * i) / count
+        pts.append(np.column_stack([np.sin(polar) * np.cos(az), np.sin(polar) * np.sin(az),
+                                    np.full(count, np.cos(polar))]))
+    normals = np.vstack(pts)
+    return radius_m * normals, normals
+
+
+@dataclass(frozen=True)
+class SimTruth:
+    """The simulated lab's true calibration (m): never seen by the estimator."""
+
+    T_R_OT: Array
+    T_EE_HS: Array
+
+
+def default_truth() -> SimTruth:
+    """A plausible cell: the tracker 2.8 m in front of the robot, 0.4 m to its left, 0.3 m up,
+    looking back at the robot (OT z toward the robot), slightly tilted; the hemisphere 0.12 m
+    out along the flange axis, dome facing away from the flange, turned and tilted a little."""
+    R_OT = rot_z(0.15) @ rot_y(-np.pi / 2 + 0.1)
+    T_R_OT = make_pose(R_OT, [2.8, 0.4, 0.9])
+    T_EE_HS = make_pose(exp_so3([0.05, -0.03, 0.4]), [0.004, -0.006, 0.12])
+    return SimTruth(T_R_OT=T_R_OT, T_EE_HS=T_EE_HS)
+
+
+def simulate_capture(q_stations: ArrayLike, truth: SimTruth, rng: np.random.Generator, *,
+                     frames_per_station: int = 10, noise_m: float = 1e-4,
+                     markers_HS: ArrayLike | None = None, normals_HS: ArrayLike | None = None,
+                     max_view_angle_deg: float = 75.0, frame_rate_hz: float = 100.0,
+                     dwell_gap_s: float = 2.0) -> FrameCapture:
+    """Capture of the robot resting at ``q_stations`` (S, 6) rad URDF, each for
+    ``frames_per_station`` tracker frames, markers with isotropic Gaussian noise ``noise_m``
+    (per coordinate), lost when their normal is more than ``max_view_angle_deg`` from the
+    direction to the camera (the OT origin). Robot kinematics are taken as perfect."""
+    q = np.asarray(q_stations, dtype=float)
+    P, Nrm = hemisphere_markers() if markers_HS is None else (
+        np.asarray(markers_HS, float), np.asarray(normals_HS, float))
+    model = m20ia()
+    T_OT_R = np.linalg.inv(truth.T_R_OT)
+    T_OT_HS = T_OT_R @ fk(model, q) @ truth.T_EE_HS           # (S, 4, 4)
+    S, F, K = len(q), frames_per_station, len(P)
+    true_m = np.einsum("sij,kj->ski", T_OT_HS[:, :3, :3], P) + T_OT_HS[:, None, :3, 3]
+    n_ot = np.einsum("sij,kj->ski", T_OT_HS[:, :3, :3], Nrm)
+    to_cam = -true_m / np.linalg.norm(true_m, axis=-1, keepdims=True)
+    visible = np.sum(n_ot * to_cam, axis=-1) > np.cos(np.radians(max_view_angle_deg))
+    meas = true_m[:, None] + noise_m * rng.standard_normal((S, F, K, 3))
+    meas = np.where(visible[:, None, :, None], meas, np.nan).reshape(S * F, K, 3)
+    fit = kabsch(P, meas)
+    T_meas = fit.T
+    T_meas[fit.n_points < 3] = np.nan
+    station = np.repeat(np.arange(S), F)
+    t = (np.repeat(np.arange(S) * dwell_gap_s, F)
+         + np.tile(np.arange(F) / frame_rate_hz, S))
+    return FrameCapture(station=station, t=t, q=np.repeat(q, F, axis=0), T_OT_HS=T_meas,
+                        markers_OT=meas, markers_HS=P, source="sim",
+                        meta={"noise_m": noise_m, "frames_per_station": F})
