@@ -214,15 +214,17 @@ def _jacobian(params: Array, RZ0: Array, RX0: Array, A: Array, P: Array, RZ: Arr
     N, K = d.shape[:2]
     J = np.empty((N, K, 3, 12))
     RZt = RZ.T
-    v = d @ RZ0                                          # R_Z0ᵀ d
-    # y = exp(-wZ) v  ->  dy/dwZ = exp(-wZ) skew(v) J_r(-wZ)
-    J[..., 0:3] = np.einsum("ij,nkjl,lm->nkim", RZt @ RZ0, skew(v), right_jacobian(-wZ))
+    # y = exp(-wZ) v with v = R_Z0ᵀ d  ->  dy/dwZ = C skew(v) J_r(-wZ), C = R_Zᵀ R_Z0;
+    # C skew(v) = skew(C v) C and C v = y, so dy/dwZ = skew(y) (C J_r(-wZ)) = y × columns
+    y = d @ RZ
+    M0 = (RZt @ RZ0) @ right_jacobian(-wZ)
+    J[..., 0:3] = np.swapaxes(np.cross(y[:, :, None, :], M0.T[None, None]), -1, -2)
     J[..., 3:6] = -RZt
-    M = np.einsum("ij,njk->nik", RZt, RA)                # (N, 3, 3) R_Zᵀ R_A
+    M = RZt @ RA                                         # (N, 3, 3) R_Zᵀ R_A
     J[..., 9:12] = M[:, None]
     # x = R_X0 exp(wX) p  ->  dx/dwX = -R_X skew(p) J_r(wX)
-    dx = -np.einsum("ij,kjl,lm->kim", RX, skew(P), right_jacobian(wX))   # (K, 3, 3)
-    J[..., 6:9] = np.einsum("nij,kjl->nkil", M, dx)
+    dx = -(RX @ skew(P)) @ right_jacobian(wX)            # (K, 3, 3)
+    J[..., 6:9] = M[:, None] @ dx[None]
     return J
 
 
@@ -284,14 +286,13 @@ def identify_frames(T_R_EE: ArrayLike, *, T_OT_HS: ArrayLike | None = None,
 
     r0 = fun(x0)
     sol = least_squares(fun, x0, jac=jac, loss=s.loss, f_scale=s.loss_scale_m,
-                        max_nfev=s.max_nfev, x_scale="jac", method="trf")
+                        max_nfev=s.max_nfev, x_scale="jac", method="trf", tr_solver="lsmr")
     p = sol.x
     T_R_OT = make_pose(RZ0 @ exp_so3(p[0:3]), p[3:6])
     T_EE_HS = make_pose(RX0 @ exp_so3(p[6:9]), p[9:12])
     res = fun(p)
     J = jac(p)
-    sv = np.linalg.svd(J, compute_uv=False)
-    _, _, Vt = np.linalg.svd(J, full_matrices=False)
+    _, sv, Vt = np.linalg.svd(J, full_matrices=False)
     weakest = PARAMETER_NAMES[int(np.argmax(np.abs(Vt[-1])))]
     dof = max(len(res) - 12, 1)
     cov = float(res @ res) / dof * np.linalg.pinv(J.T @ J)
