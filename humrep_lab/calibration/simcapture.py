@@ -72,21 +72,33 @@ def simulate_capture(q_stations: ArrayLike, truth: SimTruth, rng: np.random.Gene
     P, Nrm = hemisphere_markers() if markers_HS is None else (
         np.asarray(markers_HS, float), np.asarray(normals_HS, float))
     model = m20ia()
-    T_OT_R = np.linalg.inv(truth.T_R_OT)
-    T_OT_HS = T_OT_R @ fk(model, q) @ truth.T_EE_HS           # (S, 4, 4)
-    S, F, K = len(q), frames_per_station, len(P)
-    true_m = np.einsum("sij,kj->ski", T_OT_HS[:, :3, :3], P) + T_OT_HS[:, None, :3, 3]
-    n_ot = np.einsum("sij,kj->ski", T_OT_HS[:, :3, :3], Nrm)
-    to_cam = -true_m / np.linalg.norm(true_m, axis=-1, keepdims=True)
-    visible = np.sum(n_ot * to_cam, axis=-1) > np.cos(np.radians(max_view_angle_deg))
-    meas = true_m[:, None] + noise_m * rng.standard_normal((S, F, K, 3))
-    meas = np.where(visible[:, None, :, None], meas, np.nan).reshape(S * F, K, 3)
-    fit = kabsch(P, meas)
-    T_meas = fit.T
-    T_meas[fit.n_points < 3] = np.nan
+    T_OT_HS = np.linalg.inv(truth.T_R_OT) @ fk(model, q) @ truth.T_EE_HS   # (S, 4, 4)
+    S, F = len(q), frames_per_station
+    meas, T_meas = observe_markers(np.repeat(T_OT_HS, F, axis=0), P, Nrm, rng, noise_m=noise_m,
+                                   max_view_angle_deg=max_view_angle_deg)
     station = np.repeat(np.arange(S), F)
     t = (np.repeat(np.arange(S) * dwell_gap_s, F)
          + np.tile(np.arange(F) / frame_rate_hz, S))
     return FrameCapture(station=station, t=t, q=np.repeat(q, F, axis=0), T_OT_HS=T_meas,
                         markers_OT=meas, markers_HS=P, source="sim",
                         meta={"noise_m": noise_m, "frames_per_station": F})
+
+
+def observe_markers(T_OT_HS: ArrayLike, markers_HS: ArrayLike, normals_HS: ArrayLike,
+                    rng: np.random.Generator, *, noise_m: float, max_view_angle_deg: float = 75.0
+                    ) -> tuple[Array, Array]:
+    """What a tracker at the OT origin reports for true body poses (N, 4, 4): markers (N, K, 3)
+    with Gaussian noise, NaN where the LED faces more than ``max_view_angle_deg`` away from the
+    camera, and the body pose (N, 4, 4) by Kabsch on the seen markers (NaN below 3)."""
+    T = np.asarray(T_OT_HS, dtype=float)
+    P, Nrm = np.asarray(markers_HS, float), np.asarray(normals_HS, float)
+    true_m = np.einsum("nij,kj->nki", T[:, :3, :3], P) + T[:, None, :3, 3]
+    n_ot = np.einsum("nij,kj->nki", T[:, :3, :3], Nrm)
+    to_cam = -true_m / np.linalg.norm(true_m, axis=-1, keepdims=True)
+    visible = np.sum(n_ot * to_cam, axis=-1) > np.cos(np.radians(max_view_angle_deg))
+    meas = true_m + noise_m * rng.standard_normal(true_m.shape)
+    meas = np.where(visible[..., None], meas, np.nan)
+    fit = kabsch(P, meas)
+    T_meas = fit.T
+    T_meas[fit.n_points < 3] = np.nan
+    return meas, T_meas
