@@ -102,3 +102,49 @@ def observe_markers(T_OT_HS: ArrayLike, markers_HS: ArrayLike, normals_HS: Array
     T_meas = fit.T
     T_meas[fit.n_points < 3] = np.nan
     return meas, T_meas
+
+
+@dataclass(frozen=True)
+class SimHumerus:
+    """A constructed humerus in the hemisphere frame (m): its true frame T_HS_H, head radius and
+    epicondyle half-width (never seen by the estimator)."""
+
+    T_HS_H: Array
+    head_radius_m: float = 0.024
+    epicondyle_half_width_m: float = 0.031
+    length_m: float = 0.30
+
+
+def default_humerus() -> SimHumerus:
+    """The bone along the flange axis beyond the hemisphere, head 0.35 m out, turned a little."""
+    return SimHumerus(T_HS_H=make_pose(exp_so3([0.1, -0.2, 0.3]), [0.01, -0.02, 0.35]))
+
+
+def simulate_digitizing(bone: SimHumerus, rng: np.random.Generator, *, n_head: int = 100,
+                        n_epicondyle: int = 6, cap_deg: float = 60.0, probe_sigma_m: float = 3e-4,
+                        T_OT_HS: ArrayLike | None = None) -> tuple[list[str], Array]:
+    """Probe points (landmarks, tips (N, 3)): the head cap about the head's proximal-medial
+    pole, each epicondyle touched ``n_epicondyle`` times, Gaussian tip noise. Tips are in HS, or
+    in OT when ``T_OT_HS`` (4, 4) is given (the hemisphere's pose while digitizing)."""
+    H = bone.T_HS_H
+    pole = np.array([-0.5, 0.0, np.sqrt(0.75)])             # in H: up and medial (right arm)
+    a = rng.uniform(np.cos(np.radians(cap_deg)), 1.0, n_head)
+    phi = rng.uniform(0, 2 * np.pi, n_head)
+    e1 = np.cross(pole, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(pole, e1)
+    r = np.sqrt(1 - a * a)
+    dirs = (a[:, None] * pole + (r * np.cos(phi))[:, None] * e1
+            + (r * np.sin(phi))[:, None] * e2)
+    head_H = bone.head_radius_m * dirs
+    w = bone.epicondyle_half_width_m
+    em_H = np.array([-w, 0.0, -bone.length_m])               # right arm: medial is -x
+    el_H = np.array([w, 0.0, -bone.length_m])
+    pts_H = np.vstack([head_H, np.repeat([em_H], n_epicondyle, 0), np.repeat([el_H],
+                                                                           n_epicondyle, 0)])
+    pts = pts_H @ H[:3, :3].T + H[:3, 3] + probe_sigma_m * rng.standard_normal(pts_H.shape)
+    if T_OT_HS is not None:
+        T = np.asarray(T_OT_HS, dtype=float)
+        pts = pts @ T[:3, :3].T + T[:3, 3]
+    labels = ["head"] * n_head + ["medial"] * n_epicondyle + ["lateral"] * n_epicondyle
+    return labels, pts

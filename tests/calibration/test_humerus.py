@@ -1,0 +1,175 @@
+"""Humerus digitizing on constructed bones with a known frame: exact noiseless recovery, the
+ISB convention, honest propagated uncertainty, anatomical range checks, outliers, the guided
+collection state, points files, and the check/re-map against a mapped tool frame."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from humrep_lab.calibration.frames import CalibrationError, frame_errors
+from humrep_lab.calibration.humerus import (
+    DigitizingSession,
+    HumerusSettings,
+    calibrate_humerus,
+    compare_tool_frames,
+    read_points,
+    remap_warm_start,
+    write_points,
+)
+from humrep_lab.calibration.simcapture import (
+    SimHumerus,
+    default_humerus,
+    default_truth,
+    simulate_digitizing,
+)
+from humrep_lab.errors import InputFormatError
+from humrep_lab.geometry import exp_so3, make_pose
+from instruments.fanuc.units import from_xyzwpr
+
+
+def split(labels, pts):
+    lab = np.asarray(labels)
+    return pts[lab == "head"], pts[lab == "medial"], pts[lab == "lateral"]
+
+
+def test_noiseless_exact_and_convention(rng):
+    bone = default_humerus()
+    X = default_truth().T_EE_HS
+    r = calibrate_humerus(*split(*simulate_digitizing(bone, rng, probe_sigma_m=0.0)), T_EE_HS=X)
+    dt, dr = frame_errors(r.T_HS_H, bone.T_HS_H)
+    assert dt < 1e-12 and dr < 1e-12
+    assert r.head.radius == pytest.approx(bone.head_radius_m, abs=1e-12)
+    assert np.abs(r.T_EE_H - X @ bone.T_HS_H).max() < 1e-12
+    assert np.abs(from_xyzwpr(r.xyzwpr) - r.T_EE_H).max() < 1e-12
+    # ISB (z = shaft, proximal; x toward the lateral epicondyle for a right arm; y anterior)
+    H = np.linalg.inv(r.T_HS_H)
+    em, el = H[:3, :3] @ r.EM_HS + H[:3, 3], H[:3, :3] @ r.EL_HS + H[:3, 3]
+    assert em[0] < 0 < el[0] and em[2] < 0 and abs(em[1]) < 1e-12 and abs(el[1]) < 1e-12
+    assert r.accepted, r.reasons
+
+
+def test_left_arm_mirror(rng):
+    bone = default_humerus()
+    head, med, lat = split(*simulate_digitizing(bone, rng, probe_sigma_m=0.0))
+    left = calibrate_humerus(head, lat, med, settings=HumerusSettings(side="left"))
+    dt, dr = frame_errors(left.T_HS_H, bone.T_HS_H)   # epicondyles swapped + left = same axes
+    assert dt < 1e-12 and dr < 1e-12
+
+
+def test_noise_within_propagated_uncertainty(rng):
+    bone = default_humerus()
+    X = default_truth().T_EE_HS
+    cov_X = np.diag([np.radians(0.01)] * 3 + [1e-5] * 3) ** 2
+    errs, sig = [], []
+    for _ in range(30):
+        r = calibrate_humerus(*split(*simulate_digitizing(bone, rng)), T_EE_HS=X,
+                              cov_T_EE_HS=cov_X)
+        errs.append(r.T_EE_H[:3, 3] - (X @ bone.T_HS_H)[:3, 3])
+        sig.append(r.sigma_T_EE_H[:3])
+    ratio = np.sqrt(np.mean(np.square(errs), axis=0)) / np.mean(sig, axis=0)
+    # the frames' T_EE_HS is fixed here (exact), so its covariance only inflates sigma
+    assert np.all((ratio > 0.4) & (ratio < 1.5)), ratio
+    assert np.all(np.asarray(sig) > 0)
+
+
+def test_range_checks_and_too_few_points(rng):
+    big = SimHumerus(T_HS_H=default_humerus().T_HS_H, head_radius_m=0.045)
+    r = calibrate_humerus(*split(*simulate_digitizing(big, rng)))
+    assert not r.accepted and any("head radius" in x for x in r.reasons)
+    head, med, lat = split(*simulate_digitizing(default_humerus(), rng))
+    with pytest.raises(CalibrationError, match="medial: 2 points"):
+        calibrate_humerus(head, med[:2], lat)
+    with pytest.raises(CalibrationError, match="head"):
+        calibrate_humerus(head[:10], med, lat)
+
+
+def test_head_outliers_rejected(rng):
+    bone = default_humerus()
+    head, med, lat = split(*simulate_digitizing(bone, rng))
+    head = head.copy()
+    head[:4] += [[0.006, 0, 0], [0, 0.008, 0], [0, 0, -0.01], [0.005, 0.005, 0]]
+    r = calibrate_humerus(head, med, lat)
+    assert not r.head.inliers[:4].any()
+    assert np.linalg.norm(r.GH_HS - bone.T_HS_H[:3, 3]) < 1e-3
+
+
+def test_guided_collection_state(rng):
+    bone = default_humerus()
+    truth = default_truth()
+    T_OT_HS = np.linalg.inv(truth.T_R_OT) @ make_pose(np.eye(3), [1.2, 0.0, 0.9]) @ truth.T_EE_HS
+    labels, tips = simulate_digitizing(bone, rng, T_OT_HS=T_OT_HS)
+    head, med, lat = split(labels, tips)
+    s = DigitizingSession()
+    st = {x.landmark: x for x in s.status()}
+    assert st["head"].count == 0 and not s.complete
+    s.add("head", head[:20], T_OT_HS)
+    st = {x.landmark: x for x in s.status()}
+    assert st["head"].count == 20 and 0 < st["head"].coverage <= 65
+    s.add("head", head[20:], T_OT_HS)
+    s.add("medial", med, T_OT_HS)
+    s.add("lateral", np.vstack([lat, [[np.nan] * 3]]), T_OT_HS)
+    st = {x.landmark: x for x in s.status()}
+    assert st["head"].count == 100 and st["head"].complete and st["head"].coverage > 50
+    assert st["lateral"].count == 6 and st["lateral"].coverage < 2.0   # scatter mm
+    assert s.complete
+    r = calibrate_humerus(s.points("head"), s.points("medial"), s.points("lateral"))
+    assert frame_errors(r.T_HS_H, bone.T_HS_H)[0] < 2e-3
+    with pytest.raises(CalibrationError, match="unknown landmark"):
+        s.add("elbow", head[:1])
+
+
+def test_points_file_round_trip(rng, tmp_path):
+    bone = default_humerus()
+    T = make_pose(exp_so3([0.2, 0.1, -0.4]), [1.0, 2.0, 0.5])
+    labels, tips = simulate_digitizing(bone, rng, T_OT_HS=T)
+    p = write_points(tmp_path / "pts.csv", labels, tips, np.repeat(T[None], len(tips), 0))
+    got = read_points(p)
+    assert sum(len(v) for v in got.values()) == len(tips)
+    tips_hs = (tips - T[:3, 3]) @ T[:3, :3]          # R^T (p - t), row form
+    p2 = write_points(tmp_path / "hs.csv", labels, tips_hs)
+    got2 = read_points(p2)
+    for k in got:
+        assert np.abs(got[k] - got2[k]).max() < 1e-12
+
+
+def test_points_file_errors(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("landmark,tip_x,tip_y,tip_z\nhead,1,2,x\n")
+    with pytest.raises(InputFormatError, match=r"bad.csv:2: field tip_z"):
+        read_points(bad)
+    bad.write_text("landmark,tip_x,tip_y,tip_z\nelbow,1,2,3\n")
+    with pytest.raises(InputFormatError, match="unknown landmark"):
+        read_points(bad)
+    bad.write_text("a,b\n")
+    with pytest.raises(InputFormatError, match="header"):
+        read_points(bad)
+
+
+def test_compare_and_remap(tmp_path):
+    from humrep_lab.cli import main
+    from humrep_lab.motion import Trajectory
+    from humrep_lab.motion.formats.seed import write_tool_frames
+    from humrep_lab.motion.io import write_trajectory
+    from tests.mapping.conftest import joint_path, synthetic
+
+    syn = synthetic(*joint_path())
+    trial = tmp_path / "trial.csv"
+    write_trajectory(Trajectory(times=syn.times, T_lab_humerus=syn.T_MC_H), trial)
+    tf = tmp_path / "virtual.csv"
+    write_tool_frames(tf, syn.T_EE_H)
+    assert main(["map", str(trial), "--toolframe", str(tf), "--out", str(tmp_path / "a"),
+                 "--json"]) == 0
+    mapping = tmp_path / "a" / "trial.mapping.json"
+    digitized = syn.T_EE_H @ make_pose(exp_so3(np.radians([1.0, -0.5, 0.8])), [0.003, 0, 0.002])
+    cmp = compare_tool_frames(digitized, json.loads(mapping.read_text())["T_EE_H"])
+    assert cmp["remap_suggested"]
+    assert cmp["position_mm"] == pytest.approx(np.linalg.norm(
+        (syn.T_EE_H[:3, :3] @ [0.003, 0, 0.002])) * 1e3, abs=1e-9)
+    same = compare_tool_frames(syn.T_EE_H, syn.T_EE_H)
+    assert not same["remap_suggested"] and same["position_mm"] == 0.0
+    out = remap_warm_start(mapping, digitized)
+    assert out["before"]["feasible"] and out["after"]["feasible"]
+    assert set(out["after"]["peak_vel_utilisation"]) == {f"J{k}" for k in range(1, 7)}
