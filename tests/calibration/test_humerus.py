@@ -167,7 +167,7 @@ def test_compare_and_remap(tmp_path):
     cmp = compare_tool_frames(digitized, json.loads(mapping.read_text())["T_EE_H"])
     assert cmp["remap_suggested"]
     assert cmp["position_mm"] == pytest.approx(np.linalg.norm(
-        (syn.T_EE_H[:3, :3] @ [0.003, 0, 0.002])) * 1e3, abs=1e-9)
+        syn.T_EE_H[:3, :3] @ [0.003, 0, 0.002]) * 1e3, abs=1e-9)
     same = compare_tool_frames(syn.T_EE_H, syn.T_EE_H)
     assert not same["remap_suggested"] and same["position_mm"] == 0.0
     out = remap_warm_start(mapping, digitized)
