@@ -31,6 +31,7 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The full parser with every stage's subcommands."""
     from humrep_lab import demo
+    from humrep_lab.calibration import cli as calibration_cli
     from humrep_lab.mapping import cli as mapping_cli
     from humrep_lab.motion import cli as motion_cli
     from humrep_lab.program import cli as program_cli
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.register(sub)
     session_cli.register(sub)
     tui_cli.register(sub)
+    calibration_cli.register(sub)
     return parser
 
 

@@ -1,0 +1,266 @@
+"""``humrep calibrate frames`` and ``humrep calibrate humerus``.
+
+Both recompute from recorded data (``--captures``, ``--points``) or run against the simulated
+lab (``--sim``: constructed captures with a known truth, see ``calibration/simcapture.py``);
+each writes its result file with inputs, settings, residuals and the version, and with
+``--json`` prints one JSON line. Exit 0 when the calibration is accepted, 1 when it is valid but
+fails a threshold, 2 for bad input (including motion that cannot determine the frames).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _frames(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from humrep_lab import __version__
+    from humrep_lab.calibration.capture import read_capture, write_capture
+    from humrep_lab.calibration.frames import FrameSettings, frame_errors, identify_frames
+    from humrep_lab.fileio import write_json
+    from humrep_lab.motion.formats.seed import write_tool_frames
+    from humrep_lab.robot import fk, m20ia
+    from instruments.fanuc.units import to_xyzwpr
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    truth = plan = None
+    if args.sim:
+        from humrep_lab.calibration.plan import PlanSettings, make_plan, write_programs
+        from humrep_lab.calibration.simcapture import default_truth, simulate_capture
+
+        plan = make_plan(PlanSettings(n_stations=args.stations))
+        write_programs(plan, out)
+        truth = default_truth()
+        rng = np.random.default_rng(args.seed)
+        cap = simulate_capture(plan.q, truth, rng, frames_per_station=args.frames_per_station,
+                               noise_m=args.noise_mm * 1e-3)
+        cap_path = write_capture(cap, out / "capture.parquet",
+                                 settings={"noise_mm": args.noise_mm, "seed": args.seed,
+                                           "frames_per_station": args.frames_per_station})
+    else:
+        cap_path = Path(args.captures)
+        cap = read_capture(cap_path)
+    settings = FrameSettings()
+    t0 = time.perf_counter()
+    A = fk(m20ia(), cap.q)
+    res = identify_frames(A, T_OT_HS=cap.T_OT_HS, markers_OT=cap.markers_OT,
+                          markers_HS=cap.markers_HS, settings=settings)
+    seconds = time.perf_counter() - t0
+    report = {
+        "kind": "frames calibration", "humrep_lab_version": __version__,
+        "inputs": {"captures": str(cap_path), "sha256": _sha256(cap_path),
+                   "rows": len(cap), "stations": cap.n_stations, "source": cap.source},
+        **res.to_dict(),
+        "T_R_OT_xyzwpr_mm_deg": to_xyzwpr(res.T_R_OT),
+        "T_EE_HS_xyzwpr_mm_deg": to_xyzwpr(res.T_EE_HS), "seconds": seconds,
+    }
+    if plan is not None:
+        report["plan"] = plan.to_dict()
+    if truth is not None:     # from the simulator, outside the estimator
+        ez, ex = frame_errors(res.T_R_OT, truth.T_R_OT), frame_errors(res.T_EE_HS, truth.T_EE_HS)
+        report["truth_error_mm"] = {"T_R_OT": ez[0] * 1e3, "T_EE_HS": ex[0] * 1e3}
+        report["truth_error_deg"] = {"T_R_OT": float(np.degrees(ez[1])),
+                                     "T_EE_HS": float(np.degrees(ex[1]))}
+        write_json(out / "sim_truth.json", {"T_R_OT": truth.T_R_OT, "T_EE_HS": truth.T_EE_HS,
+                                            "note": "simulator truth; never read by estimators"})
+    write_json(out / "frames.json", report)
+    write_tool_frames(out / "hemisphere_toolframe.csv", res.T_EE_HS[None])
+    line = {"file": str(out / "frames.json"), "accepted": res.accepted,
+            "rms_mm": res.rms_m * 1e3, **{f"sigma_{k}": v for k, v in
+                                            res.sigma_summary().items()},
+            "stations": cap.n_stations, "seconds": round(seconds, 4)}
+    for key in ("truth_error_mm", "truth_error_deg"):
+        if key in report:
+            line[key] = report[key]
+    if args.json:
+        from humrep_lab.fileio import json_safe
+
+        print(json.dumps(json_safe(line)))
+    else:
+        s = res.sigma_summary()
+        print(f"frames: {'accepted' if res.accepted else 'REJECTED: ' + '; '.join(res.reasons)}")
+        print(f"  marker residual {res.rms_m * 1e3:.3f} mm RMS over {res.n_points} points, "
+              f"{cap.n_stations} stations")
+        print(f"  T_R_OT  ± {s['T_R_OT_mm']:.3f} mm / {s['T_R_OT_deg']:.4f} deg (1 sigma)")
+        print(f"  T_EE_HS ± {s['T_EE_HS_mm']:.3f} mm / {s['T_EE_HS_deg']:.4f} deg (1 sigma)")
+        if truth is not None:
+            print(f"  vs simulator truth: T_R_OT {report['truth_error_mm']['T_R_OT']:.3f} mm "
+                  f"{report['truth_error_deg']['T_R_OT']:.4f} deg, T_EE_HS "
+                  f"{report['truth_error_mm']['T_EE_HS']:.3f} mm "
+                  f"{report['truth_error_deg']['T_EE_HS']:.4f} deg")
+        print(f"  wrote {out / 'frames.json'}")
+    return 0 if res.accepted else 1
+
+
+def _read_frames_json(path: Path):
+    import numpy as np
+
+    from humrep_lab.errors import InputFormatError
+
+    try:
+        data = json.loads(path.read_text())
+        X = np.asarray(data["T_EE_HS"], dtype=float)
+        cov = np.asarray(data["covariance"], dtype=float)[6:, 6:]
+    except FileNotFoundError:
+        raise InputFormatError("no such file", path=path) from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputFormatError(f"not a frames calibration ({exc})", path=path,
+                               field="T_EE_HS/covariance") from None
+    if X.shape != (4, 4) or cov.shape != (6, 6):
+        raise InputFormatError("T_EE_HS or covariance has the wrong shape", path=path,
+                               expected="4x4 and 12x12")
+    return X, cov
+
+
+def _humerus(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from humrep_lab import __version__
+    from humrep_lab.calibration.humerus import (
+        HumerusSettings,
+        calibrate_humerus,
+        compare_tool_frames,
+        read_mapped_tool_frame,
+        read_points,
+        remap_warm_start,
+        write_points,
+    )
+    from humrep_lab.errors import InputFormatError
+    from humrep_lab.fileio import json_safe, write_json
+    from humrep_lab.motion.formats.seed import write_tool_frames
+
+    if args.live:
+        raise InputFormatError("live digitizing needs the tracker driver or simulator with a "
+                               "probe, which is not available yet", field="--live",
+                               expected="--points FILE or --sim")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    settings = HumerusSettings(side=args.side)
+    X = cov_X = bone = None
+    if args.frames:
+        X, cov_X = _read_frames_json(Path(args.frames))
+    if args.sim:
+        from humrep_lab.calibration.simcapture import (
+            default_humerus,
+            default_truth,
+            simulate_digitizing,
+        )
+        from humrep_lab.robot import fk, m20ia
+
+        truth = default_truth()
+        bone = default_humerus()
+        if X is None:
+            X = truth.T_EE_HS
+        q = np.radians([0.0, 10.0, -20.0, 0.0, 30.0, 0.0])
+        T_OT_HS = np.linalg.inv(truth.T_R_OT) @ fk(m20ia(), q) @ truth.T_EE_HS
+        labels, tips = simulate_digitizing(bone, np.random.default_rng(args.seed),
+                                           T_OT_HS=T_OT_HS)
+        pts_path = write_points(out / "points.csv", labels, tips,
+                                np.repeat(T_OT_HS[None], len(tips), axis=0))
+    else:
+        pts_path = Path(args.points)
+    pts = read_points(pts_path)
+    res = calibrate_humerus(pts["head"], pts["medial"], pts["lateral"], T_EE_HS=X,
+                            cov_T_EE_HS=cov_X, settings=settings)
+    report = {"kind": "humerus calibration", "humrep_lab_version": __version__,
+              "inputs": {"points": str(pts_path), "sha256": _sha256(pts_path),
+                         "frames": args.frames, "counts": {k: len(v) for k, v in pts.items()}},
+              **res.to_dict()}
+    if bone is not None:
+        from humrep_lab.calibration.frames import frame_errors
+
+        e = frame_errors(res.T_HS_H, bone.T_HS_H)
+        report["truth_error_mm"] = e[0] * 1e3
+        report["truth_error_deg"] = float(np.degrees(e[1]))
+    if args.mapping:
+        T_mapped, _ = read_mapped_tool_frame(args.mapping)
+        if res.T_EE_H is None:
+            raise InputFormatError("--mapping needs the tool frame: give --frames FRAMES.json",
+                                   field="--frames")
+        cmp = compare_tool_frames(res.T_EE_H, T_mapped, settings)
+        if cmp["remap_suggested"]:
+            cmp["suggestion"] = (f"humrep map TRIAL --toolframe {out / 'toolframe.csv'} "
+                                 f"--warm-start {args.mapping} --out DIR")
+            if args.remap:
+                cmp["remap"] = remap_warm_start(args.mapping, res.T_EE_H, trial=args.trial)
+        report["mapped_toolframe_check"] = cmp
+    write_json(out / "humerus.json", report)
+    if res.T_EE_H is not None:
+        write_tool_frames(out / "toolframe.csv", res.T_EE_H[None])
+    if args.json:
+        line = {"file": str(out / "humerus.json"), "accepted": res.accepted,
+                "head_radius_mm": res.head.radius * 1e3, "head_rms_mm": res.head.rms * 1e3,
+                "T_EE_H_xyzwpr_mm_deg": res.xyzwpr, "sigma_xyzwpr_mm_deg": res.sigma_xyzwpr}
+        for key in ("truth_error_mm", "truth_error_deg"):
+            if key in report:
+                line[key] = report[key]
+        if "mapped_toolframe_check" in report:
+            c = report["mapped_toolframe_check"]
+            line["remap_suggested"] = c["remap_suggested"]
+            line["toolframe_change_mm_deg"] = [c["position_mm"], c["rotation_deg"]]
+        print(json.dumps(json_safe(line)))
+    else:
+        print(f"humerus: {'accepted' if res.accepted else 'REJECTED: ' + '; '.join(res.reasons)}")
+        print(f"  head radius {res.head.radius * 1e3:.2f} mm, residual {res.head.rms * 1e3:.2f} mm"
+              f" RMS ({res.head.n_points} points, {int((~res.head.inliers).sum())} rejected)")
+        if res.xyzwpr is not None:
+            print("  tool frame x, y, z mm / W, P, R deg: "
+                  + ", ".join(f"{v:.2f}±{s:.2f}" for v, s in zip(res.xyzwpr, res.sigma_xyzwpr,
+                                                                  strict=True)))
+        if "mapped_toolframe_check" in report:
+            c = report["mapped_toolframe_check"]
+            print(f"  vs the mapped tool frame: {c['position_mm']:.2f} mm, "
+                  f"{c['rotation_deg']:.2f} deg"
+                  + (f"; re-map: {c['suggestion']}" if c["remap_suggested"] else ""))
+        print(f"  wrote {out / 'humerus.json'}")
+    return 0 if res.accepted else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``calibrate frames`` and ``calibrate humerus`` to the top-level parser."""
+    p = sub.add_parser("calibrate", help="lab calibration: robot-tracker frames, humerus")
+    csub = p.add_subparsers(dest="calibrate_command", metavar="WHAT",
+                            parser_class=type(p))
+    csub.required = True
+    f = csub.add_parser("frames", help="identify T_R_OT and T_EE_HS from a capture (or --sim)")
+    src = f.add_mutually_exclusive_group(required=True)
+    src.add_argument("--captures", metavar="FILE", help="a recorded calibration capture")
+    src.add_argument("--sim", action="store_true",
+                     help="plan, capture in the constructed simulated lab, identify")
+    f.add_argument("--out", required=True, metavar="DIR")
+    f.add_argument("--json", action="store_true", help="print one JSON line")
+    f.add_argument("--noise-mm", type=float, default=0.1, help="--sim: marker noise, mm")
+    f.add_argument("--seed", type=int, default=0, help="--sim: random seed")
+    f.add_argument("--stations", type=int, default=16, help="--sim: plan stations")
+    f.add_argument("--frames-per-station", type=int, default=50,
+                   help="--sim: tracker frames per station")
+    f.set_defaults(func=_frames)
+    h = csub.add_parser("humerus", help="digitized humerus → GH centre, humerus and tool frame")
+    src = h.add_mutually_exclusive_group(required=True)
+    src.add_argument("--points", metavar="FILE", help="digitized points (CSV)")
+    src.add_argument("--live", action="store_true", help="guided live digitizing")
+    src.add_argument("--sim", action="store_true", help="a constructed bone")
+    h.add_argument("--out", required=True, metavar="DIR")
+    h.add_argument("--frames", metavar="FRAMES.json",
+                   help="the frames calibration (T_EE_HS and its covariance)")
+    h.add_argument("--mapping", metavar="MAPPING.json",
+                   help="check against the tool frame this mapping used")
+    h.add_argument("--remap", action="store_true",
+                   help="with --mapping: re-map warm-started and report what changed")
+    h.add_argument("--trial", metavar="TRIAL", help="with --remap: the trial (default: the "
+                                                    "mapping's)")
+    h.add_argument("--side", choices=("right", "left"), default="right")
+    h.add_argument("--seed", type=int, default=0, help="--sim: random seed")
+    h.add_argument("--json", action="store_true", help="print one JSON line")
+    h.set_defaults(func=_humerus)
