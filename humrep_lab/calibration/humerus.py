@@ -409,7 +409,11 @@ def read_points(path: str | Path) -> dict[str, Array]:
     path = Path(path)
     if not path.is_file():
         raise InputFormatError("no such file", path=path)
-    lines = path.read_text().splitlines()
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as exc:
+        raise InputFormatError(f"not UTF-8 text ({exc.reason} at byte {exc.start})",
+                               path=path) from None
     if not lines:
         raise InputFormatError("empty file", path=path, expected="a header line")
     head = [c.strip() for c in lines[0].split(",")]

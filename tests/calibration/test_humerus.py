@@ -4,10 +4,13 @@ collection state, points files, and the check/re-map against a mapped tool frame
 
 from __future__ import annotations
 
+import contextlib
 import json
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from humrep_lab.calibration.frames import CalibrationError, frame_errors
 from humrep_lab.calibration.humerus import (
@@ -173,3 +176,41 @@ def test_compare_and_remap(tmp_path):
     out = remap_warm_start(mapping, digitized)
     assert out["before"]["feasible"] and out["after"]["feasible"]
     assert set(out["after"]["peak_vel_utilisation"]) == {f"J{k}" for k in range(1, 7)}
+
+
+VALID_POINTS = ("landmark,tip_x,tip_y,tip_z,hs_px,hs_py,hs_pz,hs_r11,hs_r12,hs_r13,hs_r21,hs_r22,"
+                "hs_r23,hs_r31,hs_r32,hs_r33\nhead,0.1,0.2,0.3,1,2,3,1,0,0,0,1,0,0,0,1\n"
+                "medial,0.0,-0.1,0.3,1,2,3,0,-1,0,1,0,0,0,0,1\n")
+
+
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(pos=st.lists(st.integers(0, len(VALID_POINTS) - 1), min_size=1, max_size=4),
+       chars=st.lists(st.sampled_from(list(",.-e\n x0123456789nahi")), min_size=4, max_size=4),
+       kind=st.sampled_from(["replace", "insert", "delete"]))
+def test_fuzz_points_reader_only_input_format_errors(tmp_path, pos, chars, kind):
+    text = list(VALID_POINTS)
+    for p, c in zip(sorted(pos, reverse=True), chars, strict=False):
+        if kind == "replace":
+            text[p] = c
+        elif kind == "insert":
+            text.insert(p, c)
+        else:
+            del text[p]
+    path = tmp_path / "fuzz.csv"
+    path.write_text("".join(text))
+    try:
+        out = read_points(path)
+    except InputFormatError:
+        return
+    assert set(out) == {"head", "medial", "lateral"}
+
+
+@settings(max_examples=50, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.binary(max_size=300))
+def test_fuzz_points_random_bytes(tmp_path, data):
+    path = tmp_path / "bytes.csv"
+    path.write_bytes(data)
+    with contextlib.suppress(InputFormatError):
+        read_points(path)
