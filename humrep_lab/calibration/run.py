@@ -87,20 +87,20 @@ def _marker_speed(t: Array, markers: Array, half_window_s: float) -> Array:
     return np.where(np.isfinite(v), v, np.inf)
 
 
-def _wait_idle(controller, deadline: float, poll_s: float, what: str) -> None:
+def _idle(controller, deadline: float, what: str) -> bool:
+    """True when the controller is idle; raise on abort/alarm or past the deadline."""
     from instruments.fanuc.interface import ProgramState
 
-    while True:
-        st = controller.status()
-        if st.state == ProgramState.IDLE:
-            return
-        if st.state in (ProgramState.ABORTED, ProgramState.ALARM):
-            raise CalibrationError(f"{what}: controller {st.state.value} at line {st.line} "
-                                   f"({st.error_code} {st.error_text})")
-        if time.monotonic() > deadline:
-            raise CalibrationError(f"{what}: controller still {st.state.value} at line "
-                                   f"{st.line} after the time allowed")
-        time.sleep(poll_s)
+    st = controller.status()
+    if st.state == ProgramState.IDLE:
+        return True
+    if st.state in (ProgramState.ABORTED, ProgramState.ALARM):
+        raise CalibrationError(f"{what}: controller {st.state.value} at line {st.line} "
+                               f"({st.error_code} {st.error_text})")
+    if time.monotonic() > deadline:
+        raise CalibrationError(f"{what}: controller still {st.state.value} at line {st.line} "
+                               "after the time allowed")
+    return False
 
 
 def run_plan(controller, tracker, plan: CalibrationPlan, out_dir: str | Path, *,
@@ -136,33 +136,23 @@ def run_plan(controller, tracker, plan: CalibrationPlan, out_dir: str | Path, *,
     started = False
     try:
         controller.run(init.name, confirm=confirm)
-        _wait_idle(controller, deadline, s.poll_s, init.name)
+        while not _idle(controller, deadline, init.name):
+            time.sleep(s.poll_s)
         tracker.configure(tracker_settings)
         tracker.start()
         started = True
         stream = controller.open_joint_stream()
         controller.run(main.name, confirm=confirm)
-        from instruments.fanuc.interface import ProgramState
-
-        while True:
+        idle = False
+        while True:          # one more read after idle: what arrived with the last status
             page = stream.read(s.poll_s)
             if len(page):
                 tq.append(page.t_controller_s)
                 qq.append(page.q)
             frames.extend(tracker.get_frames(s.poll_s))
-            st = controller.status()
-            if st.state == ProgramState.IDLE:
+            if idle:
                 break
-            if st.state in (ProgramState.ABORTED, ProgramState.ALARM):
-                raise CalibrationError(f"{main.name}: controller {st.state.value} at line "
-                                       f"{st.line} ({st.error_code} {st.error_text})")
-            if time.monotonic() > deadline:
-                raise CalibrationError(f"{main.name}: still running after the time allowed")
-        page = stream.read(s.poll_s)              # what arrived with the last status
-        if len(page):
-            tq.append(page.t_controller_s)
-            qq.append(page.q)
-        frames.extend(tracker.get_frames(s.poll_s))
+            idle = _idle(controller, deadline, main.name)
     except BaseException:
         controller.abort()
         raise

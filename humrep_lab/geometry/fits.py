@@ -171,39 +171,45 @@ class SphereResult:
 
 
 def _kasa_sphere(P: Array) -> tuple[Array, float, float]:
-    """Algebraic sphere: ``2 c·x + d = |x|²`` with ``d = r² − |c|²`` (points centred first so
-    the system is well scaled); returns centre, radius and the design-matrix condition."""
+    """Algebraic sphere (a circle for 2D points): ``2 c·x + d = |x|²`` with ``d = r² − |c|²``
+    (points centred first so the system is well scaled); returns centre, radius and the
+    design-matrix condition."""
+    dim = P.shape[1]
     m = P.mean(axis=0)
     X = P - m
     A = np.column_stack([2.0 * X, np.ones(len(X))])
     b = np.sum(X * X, axis=1)
     sol, *_ = np.linalg.lstsq(A, b, rcond=None)
     s = np.linalg.svd(A, compute_uv=False)
-    c = sol[:3]
-    r2 = sol[3] + c @ c
+    c = sol[:dim]
+    r2 = sol[dim] + c @ c
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
     return c + m, float(np.sqrt(max(r2, 0.0))), cond
 
 
-def _geometric_sphere(P: Array, c0: Array, r0: float, iterations: int = 50
-                      ) -> tuple[Array, float, Array, Array]:
-    """Gauss–Newton on ``|x − c| − r`` from (c0, r0); returns c, r, residuals, Jacobian."""
-    c, r = c0.copy(), float(r0)
-    for _ in range(iterations):
-        d = P - c
-        dist = np.linalg.norm(d, axis=1)
-        u = d / np.where(dist > 0, dist, 1.0)[:, None]
-        res = dist - r
-        J = np.column_stack([-u, -np.ones(len(P))])
-        step, *_ = np.linalg.lstsq(J, -res, rcond=None)
-        c = c + step[:3]
-        r = r + step[3]
-        if np.linalg.norm(step) <= 1e-14 * max(1.0, abs(r)):
-            break
+def _radial(P: Array, c: Array, r: float) -> tuple[Array, Array]:
+    """Radial residuals ``|x − c| − r`` and their Jacobian w.r.t. (c, r)."""
     d = P - c
     dist = np.linalg.norm(d, axis=1)
     u = d / np.where(dist > 0, dist, 1.0)[:, None]
-    return c, float(r), dist - r, np.column_stack([-u, -np.ones(len(P))])
+    return dist - r, np.column_stack([-u, -np.ones(len(P))])
+
+
+def _geometric_sphere(P: Array, c0: Array, r0: float, iterations: int = 50
+                      ) -> tuple[Array, float, Array, Array]:
+    """Gauss–Newton on ``|x − c| − r`` from (c0, r0) (any dimension); returns c, r, residuals,
+    Jacobian at the result."""
+    dim = P.shape[1]
+    c, r = c0.copy(), float(r0)
+    for _ in range(iterations):
+        res, J = _radial(P, c, r)
+        step, *_ = np.linalg.lstsq(J, -res, rcond=None)
+        c = c + step[:dim]
+        r = r + float(step[dim])
+        if np.linalg.norm(step) <= 1e-14 * max(1.0, abs(r)):
+            break
+    res, J = _radial(P, c, r)
+    return c, float(r), res, J
 
 
 def _outliers(res: Array, k: float, floor: float) -> NDArray[np.bool_]:
@@ -323,23 +329,9 @@ def fit_circle(points: ArrayLike) -> CircleResult:
     e1, e2 = plane.axes
     X = P - plane.point
     uv = np.column_stack([X @ e1, X @ e2])
-    A = np.column_stack([2.0 * uv, np.ones(len(uv))])
-    sol, *_ = np.linalg.lstsq(A, np.sum(uv * uv, axis=1), rcond=None)
-    c2, r = sol[:2], float(np.sqrt(max(sol[2] + sol[:2] @ sol[:2], 0.0)))
-    for _ in range(50):
-        d = uv - c2
-        dist = np.linalg.norm(d, axis=1)
-        u = d / np.where(dist > 0, dist, 1.0)[:, None]
-        res = dist - r
-        J = np.column_stack([-u, -np.ones(len(uv))])
-        step, *_ = np.linalg.lstsq(J, -res, rcond=None)
-        c2, r = c2 + step[:2], r + float(step[2])
-        if np.linalg.norm(step) <= 1e-14 * max(1.0, abs(r)):
-            break
+    c0, r0, _ = _kasa_sphere(uv)
+    c2, r, res, J = _geometric_sphere(uv, c0, r0)
     d = uv - c2
-    dist = np.linalg.norm(d, axis=1)
-    res = dist - r
-    J = np.column_stack([-d / np.where(dist > 0, dist, 1.0)[:, None], -np.ones(len(uv))])
     cov, cond = _covariance(J, res)
     centre = plane.point + c2[0] * e1 + c2[1] * e2
     n = plane.normal
