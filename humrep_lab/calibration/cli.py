@@ -51,11 +51,11 @@ def _frames(args: argparse.Namespace) -> int:
     else:
         cap_path = Path(args.captures)
         cap = read_capture(cap_path)
-    settings = FrameSettings()
+    settings = FrameSettings(joint_offsets=_joints(args.joint_offsets))
     t0 = time.perf_counter()
     A = fk(m20ia(), cap.q)
     res = identify_frames(A, T_OT_HS=cap.T_OT_HS, markers_OT=cap.markers_OT,
-                          markers_HS=cap.markers_HS, settings=settings)
+                          markers_HS=cap.markers_HS, settings=settings, q=cap.q)
     seconds = time.perf_counter() - t0
     report = {
         "kind": "frames calibration", "humrep_lab_version": __version__,
@@ -101,6 +101,18 @@ def _frames(args: argparse.Namespace) -> int:
                   f"{report['truth_error_deg']['T_EE_HS']:.4f} deg")
         print(f"  wrote {out / 'frames.json'}")
     return 0 if res.accepted else 1
+
+
+def _joints(text: str | None) -> tuple[int, ...]:
+    from humrep_lab.errors import InputFormatError
+
+    if not text:
+        return ()
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise InputFormatError(f"{text!r}", field="--joint-offsets",
+                               expected="joint numbers, e.g. 2,3,4,5") from None
 
 
 def _read_frames_json(path: Path):
@@ -240,6 +252,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="plan, capture in the constructed simulated lab, identify")
     f.add_argument("--out", required=True, metavar="DIR")
     f.add_argument("--json", action="store_true", help="print one JSON line")
+    f.add_argument("--joint-offsets", metavar="J,J,...", default=None,
+                   help="also identify these joints' zero offsets (2..5) where the data can")
     f.add_argument("--noise-mm", type=float, default=0.1, help="--sim: marker noise, mm")
     f.add_argument("--seed", type=int, default=0, help="--sim: random seed")
     f.add_argument("--stations", type=int, default=16, help="--sim: plan stations")

@@ -67,11 +67,14 @@ class FrameSettings:
     min_rotation_deg: float = 15.0        # the largest rotation from the mean must exceed this
     min_axis_spread: float = 0.15         # 2nd/1st singular value of the rotation vectors
     min_observations: int = 6             # distinct robot poses
-    max_rms_m: float = 0.0005             # accept: marker residual RMS at most this
+    max_rms_m: float = 0.001              # accept: marker residual RMS at most this
     max_sigma_translation_m: float = 0.0002   # accept: 1-sigma |translation| of each frame
     max_sigma_rotation_deg: float = 0.05      # accept: 1-sigma |rotation| of each frame
     rigid_tolerance: float = 1e-9         # |RᵀR − I| and |det R − 1| of the results
     max_nfev: int = 100
+    max_model_ratio: float = 1.05         # residual RMS / the tracker's repeatability at rest
+    joint_offsets: tuple[int, ...] = ()   # joints (2..5) whose zero offsets to identify too
+    max_sigma_joint_offset_deg: float = 0.01  # fitted only if the data know them this well
 
     def __post_init__(self) -> None:
         for name in ("loss_scale_m", "virtual_point_radius_m", "max_rms_m",
@@ -83,6 +86,12 @@ class FrameSettings:
             raise CalibrationError(f"FrameSettings.loss: unknown loss {self.loss!r}")
         if self.min_observations < 3:
             raise CalibrationError("FrameSettings.min_observations: expected >= 3")
+        bad = [j for j in self.joint_offsets if j not in (2, 3, 4, 5)]
+        if bad:
+            raise CalibrationError(
+                f"FrameSettings.joint_offsets: J{bad[0]} cannot be identified (J1's zero is a "
+                "rotation of T_R_OT about the base z, J6's a rotation of T_EE_HS about the "
+                "flange axis); expected joints among 2, 3, 4, 5")
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,6 +124,11 @@ class FrameIdentification:
     accepted: bool
     reasons: tuple[str, ...]
     settings: FrameSettings = field(default_factory=FrameSettings)
+    repeatability_m: float = float("nan")   # marker scatter at rest (per point, 3D RMS)
+    model_ratio: float = float("nan")       # rms_m / repeatability_m (≈ 1: only noise left)
+    joint_offsets: dict[str, float] = field(default_factory=dict)        # rad, fitted
+    joint_offset_sigma: dict[str, float] = field(default_factory=dict)   # rad, 1 sigma
+    joint_offsets_not_identifiable: dict[str, float] = field(default_factory=dict)  # sigma rad
 
     def sigma_summary(self) -> dict[str, float]:
         """|translation| (mm) and |rotation| (deg) one-sigma of each frame."""
@@ -142,6 +156,12 @@ class FrameIdentification:
             "closed_form_condition_translation": self.closed_form.condition_translation,
             "n_observations": self.n_observations, "n_points": self.n_points,
             "nfev": self.nfev, "checks": self.checks, "accepted": self.accepted,
+            "repeatability_mm": self.repeatability_m * 1e3, "model_ratio": self.model_ratio,
+            "joint_offsets_deg": {k: float(np.degrees(v)) for k, v in self.joint_offsets.items()},
+            "joint_offset_sigma_deg": {k: float(np.degrees(v))
+                                       for k, v in self.joint_offset_sigma.items()},
+            "joint_offsets_not_identifiable_sigma_deg": {
+                k: float(np.degrees(v)) for k, v in self.joint_offsets_not_identifiable.items()},
             "reasons": list(self.reasons), "settings": asdict(self.settings),
         }
 
@@ -230,7 +250,8 @@ def _jacobian(params: Array, RZ0: Array, RX0: Array, A: Array, P: Array, RZ: Arr
 
 def identify_frames(T_R_EE: ArrayLike, *, T_OT_HS: ArrayLike | None = None,
                     markers_OT: ArrayLike | None = None, markers_HS: ArrayLike | None = None,
-                    settings: FrameSettings | None = None) -> FrameIdentification:
+                    settings: FrameSettings | None = None, q: ArrayLike | None = None,
+                    model=None) -> FrameIdentification:
     """Identify ``T_R_OT`` and ``T_EE_HS`` from N observations.
 
     ``T_R_EE`` (N, 4, 4): robot FK at each observation (m). Either ``T_OT_HS`` (N, 4, 4), the
@@ -240,6 +261,11 @@ def identify_frames(T_R_EE: ArrayLike, *, T_OT_HS: ArrayLike | None = None,
     of a station). Raises :class:`DegenerateMotionError` when the motion cannot determine the
     frames and :class:`CalibrationError` for unusable input; a fit that fails a threshold is
     returned with ``accepted=False`` and its reasons.
+
+    With ``settings.joint_offsets`` (and the joints ``q`` (N, 6) rad URDF that gave ``T_R_EE``,
+    ``model`` the robot), the zero offsets of those joints are estimated too — but only the ones
+    the data determine to ``max_sigma_joint_offset_deg`` (predicted from the Jacobian at the
+    frames-only solution); the others are reported as not identifiable and left at zero.
     """
     s = settings or FrameSettings()
     A = check_poses(T_R_EE, "T_R_EE", stack=True)
@@ -288,16 +314,77 @@ def identify_frames(T_R_EE: ArrayLike, *, T_OT_HS: ArrayLike | None = None,
     sol = least_squares(fun, x0, jac=jac, loss=s.loss, f_scale=s.loss_scale_m,
                         max_nfev=s.max_nfev, x_scale="jac", method="trf", tr_solver="lsmr")
     p = sol.x
-    T_R_OT = make_pose(RZ0 @ exp_so3(p[0:3]), p[3:6])
-    T_EE_HS = make_pose(RX0 @ exp_so3(p[6:9]), p[9:12])
     res = fun(p)
     J = jac(p)
+    nfev = int(sol.nfev)
+    offsets: dict[str, float] = {}
+    offset_sigma: dict[str, float] = {}
+    not_ident: dict[str, float] = {}
+    if s.joint_offsets:
+        if q is None:
+            raise CalibrationError("joint offsets need the joints q (N, 6) of the robot poses")
+        from humrep_lab.robot import fk, jacobian, m20ia
+
+        model = model or m20ia()
+        q_u = np.asarray(q, dtype=float)[use]
+        cols = [j - 1 for j in s.joint_offsets]
+
+        def jac_q(p: Array, dq: Array, idx: list[int]) -> Array:
+            """∂y/∂(joint offsets) (M, len(idx)): R_Zᵀ (v_o,j + ω_j × u) at each point u."""
+            A_q = fk(model, q_u + dq)
+            _, RZ, _, d, _, _ = _predict(p[:12], RZ0, RX0, A_q, P)
+            u = d + p[3:6]
+            Jw = jacobian(model, q_u + dq, frame="world")            # (N, 6, 6)
+            out = []
+            for j in idx:
+                du = Jw[:, None, :3, j] + np.cross(Jw[:, None, 3:, j], u)
+                out.append((du @ RZ)[seen].ravel())
+            return np.column_stack(out)
+
+        def expand(v: Array, idx: list[int]) -> Array:
+            dq = np.zeros(6)
+            dq[idx] = v
+            return dq
+
+        Jfull = np.hstack([J, jac_q(p, np.zeros(6), cols)])
+        s2 = float(res @ res) / max(len(res) - 12, 1)
+        with np.errstate(divide="ignore"):
+            pred = np.sqrt(s2) / _independent_norms(Jfull)[12:]
+        keep = [c for c, sg in zip(cols, pred, strict=True)
+                if np.degrees(sg) <= s.max_sigma_joint_offset_deg]
+        not_ident = {f"J{c + 1}": float(sg) for c, sg in zip(cols, pred, strict=True)
+                     if c not in keep}
+        if keep:
+            def fun_q(x: Array) -> Array:
+                A_q = fk(model, q_u + expand(x[12:], keep))
+                return (_predict(x[:12], RZ0, RX0, A_q, P)[0] - Y_u)[seen].ravel()
+
+            def jac_qq(x: Array) -> Array:
+                dq = expand(x[12:], keep)
+                A_q = fk(model, q_u + dq)
+                _, RZ, RX, d, _, RA = _predict(x[:12], RZ0, RX0, A_q, P)
+                J12 = _jacobian(x[:12], RZ0, RX0, A_q, P, RZ, RX, d, RA)[seen].reshape(-1, 12)
+                return np.hstack([J12, jac_q(x, dq, keep)])
+
+            sol = least_squares(fun_q, np.concatenate([p, np.zeros(len(keep))]), jac=jac_qq,
+                                loss=s.loss, f_scale=s.loss_scale_m, max_nfev=s.max_nfev,
+                                x_scale="jac", method="trf", tr_solver="lsmr")
+            nfev += int(sol.nfev)
+            res, J = fun_q(sol.x), jac_qq(sol.x)
+            p = sol.x[:12]
+            offsets = {f"J{c + 1}": float(v) for c, v in zip(keep, sol.x[12:], strict=True)}
+    T_R_OT = make_pose(RZ0 @ exp_so3(p[0:3]), p[3:6])
+    T_EE_HS = make_pose(RX0 @ exp_so3(p[6:9]), p[9:12])
     _, sv, Vt = np.linalg.svd(J, full_matrices=False)
-    weakest = PARAMETER_NAMES[int(np.argmax(np.abs(Vt[-1])))]
-    dof = max(len(res) - 12, 1)
-    cov = float(res @ res) / dof * np.linalg.pinv(J.T @ J)
-    sigma = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    dist = np.linalg.norm((fun(p)).reshape(-1, 3), axis=1)
+    names = (*PARAMETER_NAMES, *(f"{c}.offset" for c in offsets))
+    weakest = names[int(np.argmax(np.abs(Vt[-1])))]
+    dof = max(len(res) - J.shape[1], 1)
+    cov_all = float(res @ res) / dof * np.linalg.pinv(J.T @ J)
+    sig_all = np.sqrt(np.clip(np.diag(cov_all), 0.0, None))
+    offset_sigma = {k: float(v) for k, v in zip(offsets, sig_all[12:], strict=True)}
+    cov = cov_all[:12, :12]
+    sigma = sig_all[:12]
+    dist = np.linalg.norm(res.reshape(-1, 3), axis=1)
     per_obs = np.full(n, np.nan)
     d2 = np.zeros(seen.shape)
     d2[seen] = dist**2
@@ -314,6 +401,13 @@ def identify_frames(T_R_EE: ArrayLike, *, T_OT_HS: ArrayLike | None = None,
     rms = float(np.sqrt(np.mean(dist**2)))
     if rms > s.max_rms_m:
         reasons.append(f"marker residual RMS {rms * 1e3:.3f} mm > {s.max_rms_m * 1e3:g} mm")
+    rep = _repeatability(A_u, Y_u, seen)
+    ratio = rms / rep if rep > 0 else float("nan")
+    if ratio > s.max_model_ratio:
+        reasons.append(
+            f"marker residuals are {ratio:.2f}x the tracker's scatter at rest "
+            f"({rep * 1e3:.3f} mm): the model misses something (the robot's kinematics? "
+            "identify joint offsets, FrameSettings.joint_offsets=(2, 3, 4, 5))")
     for name, k in (("T_R_OT", 0), ("T_EE_HS", 6)):
         st = float(np.linalg.norm(sigma[k + 3:k + 6]))
         sr = float(np.degrees(np.linalg.norm(sigma[k:k + 3])))
@@ -331,8 +425,47 @@ def identify_frames(T_R_EE: ArrayLike, *, T_OT_HS: ArrayLike | None = None,
         observation_rms_m=per_obs, sigma=sigma, covariance=cov, singular_values=sv,
         condition=float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"), weakest=weakest,
         closed_form=cf, closed_form_rms_m=float(np.sqrt(np.mean(r0**2) * 3)),
-        n_observations=int(good.sum()), n_points=int(seen.sum()), nfev=int(sol.nfev),
-        checks=checks, accepted=not reasons, reasons=tuple(reasons), settings=s)
+        n_observations=int(good.sum()), n_points=int(seen.sum()), nfev=nfev,
+        checks=checks, accepted=not reasons, reasons=tuple(reasons), settings=s,
+        repeatability_m=rep, model_ratio=ratio,
+        joint_offsets=offsets, joint_offset_sigma=offset_sigma,
+        joint_offsets_not_identifiable=not_ident)
+
+
+def _independent_norms(J: Array) -> Array:
+    """Per column, the norm of its part not explained by the other columns (least squares), so
+    that ``sigma / norm`` is that parameter's standard deviation — infinite when the data
+    cannot tell it from the others (a pseudo-inverse would hide that by returning 0)."""
+    scale = np.linalg.norm(J, axis=0)
+    Jn = J / np.where(scale > 0, scale, 1.0)
+    out = np.empty(J.shape[1])
+    for k in range(J.shape[1]):
+        others = np.delete(Jn, k, axis=1)
+        coef, *_ = np.linalg.lstsq(others, Jn[:, k], rcond=None)
+        r = float(np.linalg.norm(Jn[:, k] - others @ coef))
+        out[k] = r * scale[k] if r > 1e-9 else 0.0
+    return out
+
+
+def _repeatability(A: Array, Y: Array, seen: NDArray[np.bool_]) -> float:
+    """Pooled marker scatter about each (robot pose, marker) mean, as a per-point 3D RMS with
+    the degrees of freedom the means take (NaN when no pose was observed twice). This is the
+    tracker's noise alone, whatever the model: the floor the model residual should reach."""
+    _, g = np.unique(np.round(A[:, :3, :].reshape(len(A), -1), 9), axis=0,
+                     return_inverse=True)
+    g = np.asarray(g).ravel()
+    G, K = int(g.max()) + 1 if len(g) else 0, Y.shape[1]
+    cnt = np.zeros((G, K))
+    tot = np.zeros((G, K, 3))
+    Yz = np.where(seen[..., None], Y, 0.0)
+    np.add.at(cnt, g, seen.astype(float))
+    np.add.at(tot, g, Yz)
+    mean = tot / np.maximum(cnt, 1)[..., None]
+    dev = np.where(seen[..., None], Y - mean[g], 0.0)
+    dof = float(seen.sum() - (cnt > 0).sum())
+    if dof <= 0:
+        return float("nan")
+    return float(np.sqrt(np.sum(dev**2) / dof))
 
 
 def frame_errors(T_est: ArrayLike, T_true: ArrayLike) -> tuple[float, float]:

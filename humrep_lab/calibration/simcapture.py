@@ -10,7 +10,7 @@ separately and never written into the capture.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,10 +43,13 @@ def hemisphere_markers(n_rings: tuple[int, ...] = (1, 5, 10), radius_m: float = 
 
 @dataclass(frozen=True)
 class SimTruth:
-    """The simulated lab's true calibration (m): never seen by the estimator."""
+    """The simulated lab's true calibration (m) and the robot's true joint zero offsets (rad,
+    URDF; the controller reports q, the arm stands at q + offsets): never seen by the
+    estimator."""
 
     T_R_OT: Array
     T_EE_HS: Array
+    joint_offsets: Array = field(default_factory=lambda: np.zeros(6))
 
 
 def default_truth() -> SimTruth:
@@ -72,7 +75,8 @@ def simulate_capture(q_stations: ArrayLike, truth: SimTruth, rng: np.random.Gene
     P, Nrm = hemisphere_markers() if markers_HS is None else (
         np.asarray(markers_HS, float), np.asarray(normals_HS, float))
     model = m20ia()
-    T_OT_HS = np.linalg.inv(truth.T_R_OT) @ fk(model, q) @ truth.T_EE_HS   # (S, 4, 4)
+    T_OT_HS = (np.linalg.inv(truth.T_R_OT) @ fk(model, q + truth.joint_offsets)
+               @ truth.T_EE_HS)                                      # (S, 4, 4)
     S, F = len(q), frames_per_station
     meas, T_meas = observe_markers(np.repeat(T_OT_HS, F, axis=0), P, Nrm, rng, noise_m=noise_m,
                                    max_view_angle_deg=max_view_angle_deg)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from humrep_lab.calibration.frames import (
+    CalibrationError,
     DegenerateMotionError,
     FrameSettings,
     _jacobian,
@@ -153,3 +154,50 @@ def test_pose_input_matches_inverse_chain(rng, plan, truth):
     r = identify_frames(A, T_OT_HS=cap.T_OT_HS)
     E = inv(A @ r.T_EE_HS) @ r.T_R_OT @ cap.T_OT_HS
     assert np.nanmax(np.abs(E[:, :3, 3])) < 1e-3
+
+
+def test_unmodelled_joint_offsets_are_flagged_then_identified(rng, plan, truth):
+    """The robot's joint zeros off by 0.04-0.06 deg: the frames-only fit leaves residuals above
+    the tracker's own scatter at rest and is rejected with that reason; identifying the J2..J5
+    offsets recovers them (within 4 sigma) and brings the frames back within the goal."""
+    from dataclasses import replace
+
+    off = np.radians([0.0, 0.05, -0.04, 0.06, 0.05, 0.0])
+    t = replace(truth, joint_offsets=off)
+    cap = simulate_capture(plan.q, t, rng, frames_per_station=10, noise_m=1e-4)
+    A = fk(MODEL, cap.q)
+    plain = identify_frames(A, markers_OT=cap.markers_OT, markers_HS=cap.markers_HS)
+    assert not plain.accepted and plain.model_ratio > 1.05
+    assert any("scatter at rest" in x for x in plain.reasons)
+    assert frame_errors(plain.T_R_OT, t.T_R_OT)[0] > 5e-4
+    r = identify_frames(A, markers_OT=cap.markers_OT, markers_HS=cap.markers_HS, q=cap.q,
+                        settings=FrameSettings(joint_offsets=(2, 3, 4, 5)))
+    assert r.accepted, r.reasons
+    assert r.model_ratio < 1.01 and not r.joint_offsets_not_identifiable
+    for j in (2, 3, 4, 5):
+        assert abs(r.joint_offsets[f"J{j}"] - off[j - 1]) < 4 * r.joint_offset_sigma[f"J{j}"]
+    for est, true in ((r.T_R_OT, t.T_R_OT), (r.T_EE_HS, t.T_EE_HS)):
+        dt, dr = frame_errors(est, true)
+        assert dt < 2e-4 and np.degrees(dr) < 0.1
+
+
+def test_joint_offsets_not_identifiable_are_reported_not_fitted(rng, truth):
+    """Wrist-only motion (J1-J3 fixed): J2's and J3's zeros are a fixed rotation of everything
+    after them, indistinguishable from T_R_OT, so they are reported and left at zero."""
+    base = np.radians([0.0, 10.0, -20.0, 0.0, 30.0, 0.0])
+    q = np.tile(base, (12, 1))
+    q[:, 3] += np.radians(np.tile([-30.0, 0.0, 30.0], 4))
+    q[:, 4] += np.radians(np.repeat([-25.0, -5.0, 15.0, 35.0], 3))
+    q[:, 5] += np.radians(np.linspace(-120, 120, 12))
+    cap = simulate_capture(q, truth, rng, frames_per_station=3, noise_m=1e-4)
+    r = identify_frames(fk(MODEL, cap.q), markers_OT=cap.markers_OT, markers_HS=cap.markers_HS,
+                        q=cap.q, settings=FrameSettings(joint_offsets=(2, 3)))
+    assert set(r.joint_offsets_not_identifiable) == {"J2", "J3"} and not r.joint_offsets
+    assert np.isinf(list(r.joint_offsets_not_identifiable.values())).all()
+    assert frame_errors(r.T_R_OT, truth.T_R_OT)[0] < 5e-4     # a weak 12-station plan
+
+
+def test_joint_offset_settings_refuse_j1_j6():
+    for j in (1, 6):
+        with pytest.raises(CalibrationError, match=f"J{j} cannot be identified"):
+            FrameSettings(joint_offsets=(j,))
