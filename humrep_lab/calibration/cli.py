@@ -11,26 +11,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
-
-
-def _sha256(path: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _frames(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from humrep_lab import __version__
     from humrep_lab.calibration.capture import read_capture, write_capture
-    from humrep_lab.calibration.frames import FrameSettings, frame_errors, identify_frames
+    from humrep_lab.calibration.frames import FrameSettings
+    from humrep_lab.calibration.results import identify_capture, write_frames_result
     from humrep_lab.fileio import write_json
-    from humrep_lab.motion.formats.seed import write_tool_frames
-    from humrep_lab.robot import fk, m20ia
-    from instruments.fanuc.units import to_xyzwpr
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -48,37 +38,18 @@ def _frames(args: argparse.Namespace) -> int:
         cap_path = write_capture(cap, out / "capture.parquet",
                                  settings={"noise_mm": args.noise_mm, "seed": args.seed,
                                            "frames_per_station": args.frames_per_station})
+        write_json(out / "sim_truth.json", {"T_R_OT": truth.T_R_OT, "T_EE_HS": truth.T_EE_HS,
+                                            "joint_offsets": truth.joint_offsets,
+                                            "note": "simulator truth; never read by estimators"})
     else:
         cap_path = Path(args.captures)
         cap = read_capture(cap_path)
-    settings = FrameSettings(joint_offsets=_joints(args.joint_offsets))
-    t0 = time.perf_counter()
-    A = fk(m20ia(), cap.q)
-    res = identify_frames(A, T_OT_HS=cap.T_OT_HS, markers_OT=cap.markers_OT,
-                          markers_HS=cap.markers_HS, settings=settings, q=cap.q)
-    seconds = time.perf_counter() - t0
-    report = {
-        "kind": "frames calibration", "humrep_lab_version": __version__,
-        "inputs": {"captures": str(cap_path), "sha256": _sha256(cap_path),
-                   "rows": len(cap), "stations": cap.n_stations, "source": cap.source},
-        **res.to_dict(),
-        "T_R_OT_xyzwpr_mm_deg": to_xyzwpr(res.T_R_OT),
-        "T_EE_HS_xyzwpr_mm_deg": to_xyzwpr(res.T_EE_HS), "seconds": seconds,
-    }
-    if plan is not None:
-        report["plan"] = plan.to_dict()
-    if truth is not None:     # from the simulator, outside the estimator
-        ez, ex = frame_errors(res.T_R_OT, truth.T_R_OT), frame_errors(res.T_EE_HS, truth.T_EE_HS)
-        report["truth_error_mm"] = {"T_R_OT": ez[0] * 1e3, "T_EE_HS": ex[0] * 1e3}
-        report["truth_error_deg"] = {"T_R_OT": float(np.degrees(ez[1])),
-                                     "T_EE_HS": float(np.degrees(ex[1]))}
-        write_json(out / "sim_truth.json", {"T_R_OT": truth.T_R_OT, "T_EE_HS": truth.T_EE_HS,
-                                            "note": "simulator truth; never read by estimators"})
-    write_json(out / "frames.json", report)
-    write_tool_frames(out / "hemisphere_toolframe.csv", res.T_EE_HS[None])
+    res, seconds = identify_capture(cap, FrameSettings(joint_offsets=_joints(args.joint_offsets)))
+    report = write_frames_result(out, res, cap, cap_path, seconds=seconds, plan=plan,
+                                 truth=truth)
     line = {"file": str(out / "frames.json"), "accepted": res.accepted,
-            "rms_mm": res.rms_m * 1e3, **{f"sigma_{k}": v for k, v in
-                                            res.sigma_summary().items()},
+            "rms_mm": res.rms_m * 1e3, "model_ratio": res.model_ratio,
+            **{f"sigma_{k}": v for k, v in res.sigma_summary().items()},
             "stations": cap.n_stations, "seconds": round(seconds, 4)}
     for key in ("truth_error_mm", "truth_error_deg"):
         if key in report:
@@ -91,7 +62,7 @@ def _frames(args: argparse.Namespace) -> int:
         s = res.sigma_summary()
         print(f"frames: {'accepted' if res.accepted else 'REJECTED: ' + '; '.join(res.reasons)}")
         print(f"  marker residual {res.rms_m * 1e3:.3f} mm RMS over {res.n_points} points, "
-              f"{cap.n_stations} stations")
+              f"{cap.n_stations} stations ({res.model_ratio:.3f}x the scatter at rest)")
         print(f"  T_R_OT  ± {s['T_R_OT_mm']:.3f} mm / {s['T_R_OT_deg']:.4f} deg (1 sigma)")
         print(f"  T_EE_HS ± {s['T_EE_HS_mm']:.3f} mm / {s['T_EE_HS_deg']:.4f} deg (1 sigma)")
         if truth is not None:
@@ -148,6 +119,7 @@ def _humerus(args: argparse.Namespace) -> int:
         remap_warm_start,
         write_points,
     )
+    from humrep_lab.calibration.results import sha256
     from humrep_lab.errors import InputFormatError
     from humrep_lab.fileio import json_safe, write_json
     from humrep_lab.motion.formats.seed import write_tool_frames
@@ -186,7 +158,7 @@ def _humerus(args: argparse.Namespace) -> int:
     res = calibrate_humerus(pts["head"], pts["medial"], pts["lateral"], T_EE_HS=X,
                             cov_T_EE_HS=cov_X, settings=settings)
     report = {"kind": "humerus calibration", "humrep_lab_version": __version__,
-              "inputs": {"points": str(pts_path), "sha256": _sha256(pts_path),
+              "inputs": {"points": str(pts_path), "sha256": sha256(pts_path),
                          "frames": args.frames, "counts": {k: len(v) for k, v in pts.items()}},
               **res.to_dict()}
     if bone is not None:

@@ -44,6 +44,25 @@ def test_plan_run_identify_against_truth(plan, truth, lab, tmp_path):
         assert dt < 2e-4 and np.degrees(dr) < 0.1
 
 
+@pytest.mark.timeout(120)
+def test_calibrate_frames_live_writes_results(plan, truth, lab, tmp_path):
+    """The seam for the session engine: plan → run → capture file → identify → result files;
+    the truth error is computed here, by the test, from what the fakes hold."""
+    import json
+
+    from humrep_lab.calibration.results import calibrate_frames_live
+
+    ctl, trk = FakeController(lab), FakeTracker(lab)
+    res, report = calibrate_frames_live(ctl, trk, tmp_path, confirm=True,
+                                        tracker_settings=trk.settings(), plan=plan)
+    assert res.accepted and report["inputs"]["stations"] == len(plan.q)
+    on_disk = json.loads((tmp_path / "frames.json").read_text())
+    assert on_disk["accepted"] and "truth_error_mm" not in on_disk
+    assert (tmp_path / "capture.parquet").is_file()
+    assert (tmp_path / "hemisphere_toolframe.csv").is_file()
+    assert frame_errors(res.T_R_OT, truth.T_R_OT)[0] < 2e-4
+
+
 @pytest.mark.timeout(60)
 def test_alarm_aborts_and_cleans_up(plan, lab, tmp_path):
     ctl, trk = FakeController(lab, alarm_after_s=3.0, alarm_in="HUMREP_CAL"), FakeTracker(lab)
