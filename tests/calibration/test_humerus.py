@@ -214,3 +214,55 @@ def test_fuzz_points_random_bytes(tmp_path, data):
     path.write_bytes(data)
     with contextlib.suppress(InputFormatError):
         read_points(path)
+
+
+class ProbeTracker:
+    """A fake Tracker streaming probe and hemisphere poses: the probe tip strokes the given
+    surface points (one per frame) or rests on a landmark with tip noise."""
+
+    def __init__(self, tips_OT, T_OT_HS, tip_offset, rng, noise=0.0, dropout_every=0):
+        self.tips, self.T_h, self.off, self.rng = tips_OT, T_OT_HS, tip_offset, rng
+        self.noise, self.k, self.drop = noise, 0, dropout_every
+
+    def get_frames(self, timeout_s):
+        from instruments.optotrak.interface import RigidBodyPose, TrackerFrame
+
+        out = []
+        for _ in range(25):
+            if self.k >= len(self.tips):
+                break
+            R = exp_so3(self.rng.normal(size=3))            # the probe's pose varies freely
+            tip = self.tips[self.k] + self.noise * self.rng.standard_normal(3)
+            T_p = make_pose(R, tip - R @ self.off)
+            bodies = {"hemisphere": RigidBodyPose(self.T_h, 0.0, 16)}
+            if not (self.drop and self.k % self.drop == 0):
+                bodies["probe"] = RigidBodyPose(T_p, 0.0, 4)
+            out.append(TrackerFrame(self.k, self.k / 100, 0.0, np.zeros((0, 3)),
+                                    np.zeros(0, np.uint8), bodies))
+            self.k += 1
+        return out
+
+
+def test_live_collection_surface_and_landmark(rng):
+    from humrep_lab.calibration.humerus import CollectSettings, collect_points
+
+    bone = default_humerus()
+    T_h = make_pose(exp_so3([0.3, -0.2, 0.1]), [0.5, 1.0, 2.0])
+    labels, tips = simulate_digitizing(bone, rng, probe_sigma_m=0.0, T_OT_HS=T_h)
+    head, med, _ = split(labels, tips)
+    off = np.array([0.0, 0.0, -0.15])
+    s = DigitizingSession()
+    seen = []
+    n = collect_points(ProbeTracker(head, T_h, off, rng, dropout_every=7), s, "head", 60,
+                       tip_offset_m=off, on_status=seen.append,
+                       settings=CollectSettings(timeout_s=30))
+    assert n == 60 and seen[-1][0].count == 60
+    expect = (head - T_h[:3, 3]) @ T_h[:3, :3]
+    got = s.points("head")
+    assert np.abs(got - expect[np.isin(np.arange(len(head)) % 7, [0], invert=True)][:60]
+                  ).max() < 1e-12
+    rest = np.repeat(med[:1], 100, axis=0)
+    n = collect_points(ProbeTracker(rest, T_h, off, rng, noise=1e-4), s, "medial", 3,
+                       tip_offset_m=off, settings=CollectSettings(timeout_s=30))
+    pts = s.points("medial")
+    assert n == 3 and np.linalg.norm(pts - ((med[0] - T_h[:3, 3]) @ T_h[:3, :3]), axis=1).max() < 3e-4
