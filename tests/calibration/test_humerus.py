@@ -265,4 +265,5 @@ def test_live_collection_surface_and_landmark(rng):
     n = collect_points(ProbeTracker(rest, T_h, off, rng, noise=1e-4), s, "medial", 3,
                        tip_offset_m=off, settings=CollectSettings(timeout_s=30))
     pts = s.points("medial")
-    assert n == 3 and np.linalg.norm(pts - ((med[0] - T_h[:3, 3]) @ T_h[:3, :3]), axis=1).max() < 3e-4
+    true_hs = (med[0] - T_h[:3, 3]) @ T_h[:3, :3]
+    assert n == 3 and np.linalg.norm(pts - true_hs, axis=1).max() < 3e-4
