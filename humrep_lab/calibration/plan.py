@@ -35,7 +35,7 @@ from humrep_lab.calibration.frames import (
     virtual_points,
 )
 from humrep_lab.geometry import make_pose
-from humrep_lab.robot import fk, m20ia, urdf_to_fanuc, within_position_limits
+from humrep_lab.robot import fk, m20ia, urdf_to_fanuc
 from humrep_lab.robot.model import RobotModel
 
 Array = NDArray[np.float64]
@@ -294,8 +294,3 @@ def write_programs(plan: CalibrationPlan, out_dir: str | Path) -> tuple[Path, Pa
     p_init = save_ls(init, out / f"{init.name}.LS")
     p_main = save_ls(main, out / f"{main.name}.LS", init=init)
     return p_main, p_init
-
-
-def in_limits(q: ArrayLike, model: RobotModel | None = None) -> bool:
-    """True when every station is inside the joint position limits."""
-    return bool(np.all(within_position_limits(np.asarray(q, float), (model or m20ia()).limits)))

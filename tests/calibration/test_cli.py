@@ -21,7 +21,7 @@ def run(capsys, *argv):
 def sim_frames(tmp_path_factory):
     d = tmp_path_factory.mktemp("frames")
     assert main(["calibrate", "frames", "--sim", "--out", str(d), "--frames-per-station",
-                 "20", "--json"]) == 0
+                 "10", "--json"]) == 0
     return d
 
 

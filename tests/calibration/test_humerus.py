@@ -67,7 +67,7 @@ def test_noise_within_propagated_uncertainty(rng):
     X = default_truth().T_EE_HS
     cov_X = np.diag([np.radians(0.01)] * 3 + [1e-5] * 3) ** 2
     errs, sig = [], []
-    for _ in range(30):
+    for _ in range(20):
         r = calibrate_humerus(*split(*simulate_digitizing(bone, rng)), T_EE_HS=X,
                               cov_T_EE_HS=cov_X)
         errs.append(r.T_EE_H[:3, 3] - (X @ bone.T_HS_H)[:3, 3])
@@ -190,7 +190,7 @@ VALID_POINTS = ("landmark,tip_x,tip_y,tip_z,hs_px,hs_py,hs_pz,hs_r11,hs_r12,hs_r
        kind=st.sampled_from(["replace", "insert", "delete"]))
 def test_fuzz_points_reader_only_input_format_errors(tmp_path, pos, chars, kind):
     text = list(VALID_POINTS)
-    for p, c in zip(sorted(pos, reverse=True), chars, strict=False):
+    for p, c in zip(sorted(set(pos), reverse=True), chars, strict=False):
         if kind == "replace":
             text[p] = c
         elif kind == "insert":

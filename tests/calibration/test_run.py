@@ -7,10 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from humrep_lab.calibration.capture import read_capture, write_capture
-from humrep_lab.calibration.frames import CalibrationError, frame_errors, identify_frames
+from humrep_lab.calibration.capture import read_capture
+from humrep_lab.calibration.frames import CalibrationError, frame_errors
 from humrep_lab.calibration.run import run_plan
-from humrep_lab.robot import fk, m20ia
 from instruments.fanuc.interface import RobotController
 from instruments.optotrak.interface import Tracker
 from tests.calibration.fakes import FakeController, FakeLab, FakeTracker
@@ -27,24 +26,6 @@ def test_fakes_follow_the_protocols(lab):
 
 
 @pytest.mark.timeout(120)
-def test_plan_run_identify_against_truth(plan, truth, lab, tmp_path):
-    ctl, trk = FakeController(lab), FakeTracker(lab)
-    cap = run_plan(ctl, trk, plan, tmp_path, confirm=True, tracker_settings=trk.settings())
-    assert ctl.ran == ["HUMREP_CAL_INIT", "HUMREP_CAL"]
-    assert trk.stopped == 1 and all(s.closed for s in ctl.streams) and ctl.aborted == 0
-    assert cap.n_stations == len(plan.q)
-    assert np.abs(np.unique(cap.q, axis=0).shape[0] - len(plan.q)) == 0
-    assert (tmp_path / "HUMREP_CAL.LS").is_file() and (tmp_path / "HUMREP_CAL_INIT.LS").is_file()
-    back = read_capture(write_capture(cap, tmp_path / "capture.parquet"))
-    r = identify_frames(fk(m20ia(), back.q), T_OT_HS=back.T_OT_HS, markers_OT=back.markers_OT,
-                        markers_HS=back.markers_HS)
-    assert r.accepted, r.reasons
-    for est, true in ((r.T_R_OT, truth.T_R_OT), (r.T_EE_HS, truth.T_EE_HS)):
-        dt, dr = frame_errors(est, true)
-        assert dt < 2e-4 and np.degrees(dr) < 0.1
-
-
-@pytest.mark.timeout(120)
 def test_calibrate_frames_live_writes_results(plan, truth, lab, tmp_path):
     """The seam for the session engine: plan → run → capture file → identify → result files;
     the truth error is computed here, by the test, from what the fakes hold."""
@@ -55,12 +36,20 @@ def test_calibrate_frames_live_writes_results(plan, truth, lab, tmp_path):
     ctl, trk = FakeController(lab), FakeTracker(lab)
     res, report = calibrate_frames_live(ctl, trk, tmp_path, confirm=True,
                                         tracker_settings=trk.settings(), plan=plan)
-    assert res.accepted and report["inputs"]["stations"] == len(plan.q)
+    assert ctl.ran == ["HUMREP_CAL_INIT", "HUMREP_CAL"]
+    assert trk.stopped == 1 and all(s.closed for s in ctl.streams) and ctl.aborted == 0
+    assert (tmp_path / "HUMREP_CAL.LS").is_file() and (tmp_path / "HUMREP_CAL_INIT.LS").is_file()
+    cap = read_capture(tmp_path / "capture.parquet")
+    assert cap.n_stations == len(plan.q) and len(np.unique(cap.q, axis=0)) == len(plan.q)
+    assert res.accepted, res.reasons
+    assert report["inputs"]["stations"] == len(plan.q)
     on_disk = json.loads((tmp_path / "frames.json").read_text())
     assert on_disk["accepted"] and "truth_error_mm" not in on_disk
     assert (tmp_path / "capture.parquet").is_file()
     assert (tmp_path / "hemisphere_toolframe.csv").is_file()
-    assert frame_errors(res.T_R_OT, truth.T_R_OT)[0] < 2e-4
+    for est, true in ((res.T_R_OT, truth.T_R_OT), (res.T_EE_HS, truth.T_EE_HS)):
+        dt, dr = frame_errors(est, true)
+        assert dt < 2e-4 and np.degrees(dr) < 0.1
 
 
 @pytest.mark.timeout(60)
