@@ -302,7 +302,7 @@ def calibrate_humerus(head: ArrayLike, medial: ArrayLike, lateral: ArrayLike, *,
     last six of :data:`frames.PARAMETER_NAMES`). Raises :class:`CalibrationError` when a
     landmark has too few points; out-of-range results are returned with ``accepted=False``.
     """
-    from instruments.fanuc.units import to_xyzwpr
+    from humrep_lab.robot.conventions import to_xyzwpr
 
     s = settings or HumerusSettings()
     H = np.asarray(head, float).reshape(-1, 3)

@@ -51,7 +51,7 @@ def write_frames_result(out_dir: str | Path, res: FrameIdentification, cap: Fram
     """Write ``frames.json`` and ``hemisphere_toolframe.csv`` into ``out_dir``; return the
     report. ``truth`` (a simulator's ``SimTruth``) adds the errors against it."""
     from humrep_lab.motion.formats.seed import write_tool_frames
-    from instruments.fanuc.units import to_xyzwpr
+    from humrep_lab.robot.conventions import to_xyzwpr
 
     out = Path(out_dir)
     report = {

@@ -30,7 +30,7 @@ from humrep_lab.calibration.simcapture import (
 )
 from humrep_lab.errors import InputFormatError
 from humrep_lab.geometry import exp_so3, make_pose
-from instruments.fanuc.units import from_xyzwpr
+from humrep_lab.robot.conventions import from_xyzwpr
 
 
 def split(labels, pts):
