@@ -10,7 +10,9 @@ away lost, 20 tracker frames per station), then identifies T_R_OT and T_EE_HS wi
 
 Errors against the constructed truth (computed here, outside every estimator): translation mm
 and rotation deg of each frame, mean and max over the repeats. One JSON line per case and
-method; ``goal_met`` (0.1 mm noise: within 0.2 mm and 0.1 deg on every run) on ours.
+method; ``goal_met`` (0.1 mm noise: within 0.2 mm and 0.1 deg on every run) on ours. The last
+case gives the robot joint zeros off by 0.04-0.06 deg (unknown to every method) and adds ours
+with the J2..J5 offsets identified; ``accepted_fraction`` says how often ours accepted.
 OpenCV is a benchmark-only dependency (never imported by the package or the tests).
 """
 
@@ -20,6 +22,7 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import replace
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -28,7 +31,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 import numpy as np
 from _common import emit
 
-from humrep_lab.calibration.frames import frame_errors, identify_frames
+from humrep_lab.calibration.frames import FrameSettings, frame_errors, identify_frames
 from humrep_lab.calibration.plan import PlanSettings, make_plan
 from humrep_lab.calibration.simcapture import default_truth, simulate_capture
 from humrep_lab.geometry import inv, make_pose
@@ -53,12 +56,18 @@ def opencv(method: str, T_R_EE: np.ndarray, T_OT_HS: np.ndarray) -> tuple[np.nda
     return inv(wTb), inv(cTg)
 
 
-def run_case(name: str, plan, noise: float, repeats: int, seed: int) -> None:
+def run_case(name: str, plan, noise: float, repeats: int, seed: int,
+             joint_offsets_deg: tuple[float, ...] | None = None) -> None:
     truth = default_truth()
+    if joint_offsets_deg is not None:
+        truth = replace(truth, joint_offsets=np.radians(joint_offsets_deg))
     model = m20ia()
     rng = np.random.default_rng(seed)
     errs: dict[str, list] = {"ours": [], "ours_closed_form": [], "SHAH": [], "LI": []}
+    if joint_offsets_deg is not None:
+        errs["ours_joint_offsets"] = []
     secs: dict[str, list] = {k: [] for k in errs}
+    accepted: dict[str, list] = {"ours": [], "ours_joint_offsets": []}
     for _ in range(repeats):
         cap = simulate_capture(plan.q, truth, rng, frames_per_station=FRAMES, noise_m=noise)
         A = fk(model, cap.q)
@@ -67,7 +76,15 @@ def run_case(name: str, plan, noise: float, repeats: int, seed: int) -> None:
         secs["ours"].append(time.perf_counter() - t0)
         est = {"ours": (r.T_R_OT, r.T_EE_HS), "ours_closed_form": (r.closed_form.Z,
                                                                     r.closed_form.X)}
+        accepted["ours"].append(r.accepted)
         secs["ours_closed_form"].append(float("nan"))
+        if joint_offsets_deg is not None:
+            t0 = time.perf_counter()
+            ro = identify_frames(A, markers_OT=cap.markers_OT, markers_HS=cap.markers_HS,
+                                 q=cap.q, settings=FrameSettings(joint_offsets=(2, 3, 4, 5)))
+            secs["ours_joint_offsets"].append(time.perf_counter() - t0)
+            est["ours_joint_offsets"] = (ro.T_R_OT, ro.T_EE_HS)
+            accepted["ours_joint_offsets"].append(ro.accepted)
         for m in ("SHAH", "LI"):
             t0 = time.perf_counter()
             est[m] = opencv(m, A, cap.T_OT_HS)
@@ -78,7 +95,9 @@ def run_case(name: str, plan, noise: float, repeats: int, seed: int) -> None:
     for k, e in errs.items():
         e = np.asarray(e)
         extra = {}
-        if k == "ours" and abs(noise - 1e-4) < 1e-12:
+        if accepted.get(k):
+            extra["accepted_fraction"] = float(np.mean(accepted[k]))
+        if k == "ours" and abs(noise - 1e-4) < 1e-12 and joint_offsets_deg is None:
             extra["goal_met"] = bool(np.all(e[:, [0, 2]] <= 0.2) and np.all(e[:, [1, 3]] <= 0.1))
         emit(f"{name}_{k}", len(plan.q), float(np.nanmedian(secs[k])) if k != "ours_closed_form"
              else float("nan"), method=k, noise_mm=noise * 1e3, stations=len(plan.q),
@@ -101,6 +120,8 @@ def main() -> None:
     for n in (8, 12, 24):
         plan = make_plan(PlanSettings(n_stations=n))
         run_case(f"stations_{n}", plan, 1e-4, args.repeats, seed=2)
+    run_case("joint_offsets_0.05deg", base, 1e-4, args.repeats, seed=3,
+             joint_offsets_deg=(0.0, 0.05, -0.04, 0.06, 0.05, 0.0))
 
 
 if __name__ == "__main__":
