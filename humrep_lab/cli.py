@@ -30,7 +30,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full parser with every stage's subcommands."""
-    from humrep_lab import demo
+    from humrep_lab import demo, sim_cli
     from humrep_lab.calibration import cli as calibration_cli
     from humrep_lab.mapping import cli as mapping_cli
     from humrep_lab.motion import cli as motion_cli
@@ -55,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     session_cli.register(sub)
     tui_cli.register(sub)
     calibration_cli.register(sub)
+    sim_cli.register(sub)
     return parser
 
 

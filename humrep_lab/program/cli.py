@@ -139,11 +139,17 @@ def _simulate(args: argparse.Namespace) -> int:
 
     path = Path(args.program)
     program = load_ls(path)
-    run = simulate(program)
+    settings = None
+    if args.plant:
+        from instruments.fanuc.plant import load_plant
+
+        settings = load_plant(args.plant).controller_settings()
+    run = simulate(program, settings=settings)
     write_joint_table(args.out, run.times, run.q,
                       extra={f"qd{k + 1}": run.qd[:, k] for k in range(6)})
     peak = run.peak_velocity_utilisation()
     summary = {"program": program.name, "out": str(args.out),
+               "executed_on": f"plant {args.plant}" if args.plant else "planner model",
                "programmed_duration_s": round(run.programmed_duration_s, 4),
                "achieved_duration_s": round(run.achieved_duration_s, 4),
                "slowdown": round(run.slowdown, 4),
@@ -232,5 +238,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     s = sub.add_parser("simulate", help="predict the execution of a .LS program")
     s.add_argument("program", metavar="FILE.LS")
     s.add_argument("--out", required=True, metavar="ACHIEVED.parquet")
+    s.add_argument("--plant", default=None, metavar="plant.toml",
+                   help="execute on a simulated controller with these constants (humrep sim "
+                        "plant) instead of the planner's assumed ones")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=_simulate)

@@ -137,6 +137,11 @@ class ControllerSettings:
     """Dwell after reaching a FINE point (in-position check), s. **Assumption** (2 ITP periods);
     CNT0 has no settle. Miso's generator assumes ~0.2 s per CNT0 stop including deceleration."""
 
+    cnt_overlap_scale: float = 1.0
+    """Fraction of the CNT overlap the controller applies: ``CNTn`` overlaps consecutive filtered
+    profiles by ``cnt_overlap_scale · n/100 · τ``. **Assumption** (1.0: CNT100 blends over the
+    whole filter length); FANUC does not publish how CNT maps to blending."""
+
     max_linear_speed_mm_s: float = 2000.0
     """Cap on the TCP speed of L moves, mm/s (limits ``deg/sec`` moves with a long translation).
     **Assumption** (a typical FANUC L-speed maximum; RoboDK assumes 5000 mm/s, fanuc.md §1.7)."""
@@ -168,6 +173,9 @@ class ControllerSettings:
                 raise ControllerModelError(f"{name}: expected > 0 s, got {getattr(self, name)}")
         if not (self.min_segment_s >= 0 and self.fine_settle_s >= 0):
             raise ControllerModelError("min_segment_s and fine_settle_s: expected >= 0 s")
+        if not 0.0 <= self.cnt_overlap_scale <= 1.0:
+            raise ControllerModelError(f"cnt_overlap_scale: expected 0..1, got "
+                                       f"{self.cnt_overlap_scale}")
         if self.lookahead < 1:
             raise ControllerModelError(f"lookahead: expected >= 1 line, got {self.lookahead}")
 
@@ -466,7 +474,7 @@ def _plan_segments(program: TPProgram, q0: Array | None, s: ControllerSettings,
         else:
             if not 0 <= m.cnt <= 100:
                 raise ControllerModelError(f"{where}: CNT{m.cnt}: expected 0..100")
-            gap, stop = (1.0 - m.cnt / 100.0) * tau, False
+            gap, stop = (1.0 - s.cnt_overlap_scale * m.cnt / 100.0) * tau, False
         if dwell > 0:
             gap, stop = max(gap, tau) + dwell, True
         segs.append(_Segment(index=k, line=m.line, kind=m.kind, q_start=q_start, q_end=q_end,
