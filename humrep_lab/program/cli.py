@@ -72,7 +72,8 @@ def _program(args: argparse.Namespace) -> int:
                                speed_multiplier=args.multiplier,
                                speed_unit=args.speed_unit, utool=args.utool,
                                uframe=args.uframe, itp_quantize=not args.no_itp,
-                               min_segment_s=args.min_segment_ms / 1000.0)
+                               min_segment_s=None if args.min_segment_ms is None
+                               else args.min_segment_ms / 1000.0)
     prog_name = args.name or program_name(name)
     mp = build_program(times, q, T_EE_H, length, prog_name, settings)
     main, init = to_tp(mp)
@@ -98,7 +99,8 @@ def _program(args: argparse.Namespace) -> int:
         "durations_s": [round(float(d), 6) for d in mp.durations_s],
         "T_EE_H": mp.T_EE_H.tolist(), "humerus_length_m": length,
         "mapping": report and {"file": report.get("file"), "T_R_MC": report["placement"]["T_R_MC"]},
-        "settings": {k: getattr(settings, k) for k in settings.__dataclass_fields__},
+        "settings": {**{k: getattr(settings, k) for k in settings.__dataclass_fields__},
+                     "min_segment_in_effect_s": settings.min_segment},
         "humrep_lab_version": __version__,
     }
     with atomic_write(out / f"{prog_name}.program.json") as f:
@@ -121,11 +123,55 @@ def _check(path: Path) -> int:
     init_path = path.with_name(f"{path.stem}_INIT{path.suffix}")
     init = load_ls(init_path) if init_path.exists() and not path.stem.endswith("_INIT") else None
     report = validate(program, init=init)
+    behind, predicted = [], None
+    if report.ok:
+        behind, predicted = falling_behind(program, init)
     print(json.dumps({"file": str(path), "valid": report.ok,
                       "init": str(init_path) if init is not None else None,
                       "errors": [str(p) for p in report.errors],
-                      "warnings": [str(p) for p in report.warnings]}))
+                      "warnings": [str(p) for p in report.warnings] + behind,
+                      "predicted": predicted}))
     return 0 if report.ok else 1
+
+
+def falling_behind(program, init=None) -> tuple[list[str], dict | None]:
+    """Warnings (``FILE line N: ...``) for the motion lines where the planner's controller
+    model predicts the robot falls behind the program (line processing, speed or acceleration
+    limits stretch the segment), and the predicted durations; nothing for programs the model
+    does not cover."""
+    from instruments.fanuc.controller_model import ControllerModelError, simulate
+    from instruments.fanuc.tp import JointPosition
+
+    start = None
+    if init is not None and init.positions:
+        first = init.positions[min(init.positions)]
+        if isinstance(first, JointPosition):
+            from humrep_lab.robot.conventions import fanuc_to_urdf
+
+            start = fanuc_to_urdf(np.radians(first.joints_deg))
+    try:
+        run = simulate(program, start_joints_urdf=start)
+    except ControllerModelError as exc:
+        return [f"controller model: not predicted ({exc})"], None
+    tags = {"min_segment": "line processing time", "acceleration": "acceleration limit",
+            "joint_velocity": "joint speed limit",
+            "joint_velocity_samples": "joint speed limit"}
+    late = [k for k, lim in enumerate(run.segment_limited_by) if set(lim) & set(tags)]
+    out = []
+    for k in late[:40]:
+        why = sorted({tags[t] for t in run.segment_limited_by[k] if t in tags})
+        out.append(f"line {run.lines[k]}: the controller model predicts "
+                   f"{run.segment_achieved_s[k] * 1e3:.1f} ms for "
+                   f"{run.segment_programmed_s[k] * 1e3:.1f} ms programmed ({', '.join(why)})")
+    if len(late) > 40:
+        out.append(f"... and {len(late) - 40} more lines predicted to fall behind")
+    if len(late):
+        out.append(f"predicted replay {run.achieved_duration_s:.3f} s for "
+                   f"{run.programmed_duration_s:.3f} s programmed (x{run.slowdown:.3f}; "
+                   "planner model, assumed constants)")
+    return out, {"programmed_s": round(run.programmed_duration_s, 4),
+                 "achieved_s": round(run.achieved_duration_s, 4),
+                 "lines_behind": [int(run.lines[k]) for k in late]}
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -224,9 +270,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--utool", type=int, default=1)
     p.add_argument("--uframe", type=int, default=0)
     p.add_argument("--name", default=None, help="program name (default: from the trial)")
-    p.add_argument("--min-segment-ms", type=float, default=0.0, metavar="MS",
-                   help="drop waypoints closer than MS to the previous one (e.g. 24: the "
-                        "controller's line processing time); 0 keeps the subsampling's choice")
+    p.add_argument("--min-segment-ms", type=float, default=None, metavar="MS",
+                   help="drop waypoints closer than MS to the previous one and time no segment "
+                        "shorter (default: the controller model's line processing time, 24 ms); "
+                        "0 keeps the subsampling's choice")
     p.add_argument("--no-itp", action="store_true",
                    help="keep the recorded segment times instead of whole 8 ms ticks")
     p.add_argument("--rate", type=float, default=200.0, help="Hz, for a bare .joints.txt")

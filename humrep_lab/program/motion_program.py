@@ -33,6 +33,7 @@ from humrep_lab.program.subsample import (
     SubsampleErrors,
     SubsampleResult,
     path_errors,
+    pose_errors,
     quantize_durations,
     shape_errors,
     subsample,
@@ -64,7 +65,11 @@ class ProgramSettings:
     itp_quantize: bool = True          # segment durations in whole ITP periods
     itp_s: float = 0.008
     init_speed_percent: int = 10       # joint speed of the INIT move to the start pose
-    min_segment_s: float = 0.0         # drop waypoints closer than this to the previous one
+    min_segment_s: float | None = None
+    """Drop waypoints closer than this (s) to the previous one, and never time a segment
+    shorter; ``None``: the planner's controller-model line time (``ControllerSettings.
+    min_segment_s``, 24 ms), so that the default program asks for no segment the controller
+    cannot process; 0 keeps the subsampling's choice."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.keep <= 1.0:
@@ -80,13 +85,22 @@ class ProgramSettings:
                               f"{self.speed_unit!r}")
         if not self.speed_multiplier > 0:
             raise HumrepError(f"speed_multiplier: expected > 0, got {self.speed_multiplier}")
-        if not 0.0 <= self.min_segment_s < 1.0:
+        if self.min_segment_s is not None and not 0.0 <= self.min_segment_s < 1.0:
             raise HumrepError(f"min_segment_s: expected 0 <= s < 1, got {self.min_segment_s}")
         if not 1 <= self.init_speed_percent <= 100:
             raise HumrepError("init_speed_percent: expected 1..100")
         for name in ("utool", "uframe"):
             if not 0 <= getattr(self, name) <= 10:
                 raise HumrepError(f"{name}: expected 0..10, got {getattr(self, name)}")
+
+    @property
+    def min_segment(self) -> float:
+        """The minimum segment time in effect, s (``min_segment_s`` or the planner's)."""
+        if self.min_segment_s is not None:
+            return self.min_segment_s
+        from instruments.fanuc.controller_model import ControllerSettings
+
+        return ControllerSettings().min_segment_s
 
 
 @dataclass(frozen=True)
@@ -131,16 +145,34 @@ def build_program(times: Array, q: Array, T_EE_H: Array, humerus_length: float, 
     sub = subsample(times, T_R_H, humerus_length, keep=s.keep,
                     method="uniform" if s.uniform else "nonuniform")
     idx = sub.indices
-    if s.min_segment_s > 0:
-        idx = spaced(times, idx, s.min_segment_s)
-    requested = np.diff(times[idx])
+    min_seg = s.min_segment
+    if min_seg > 0:
+        idx = spaced(times, idx, min_seg)
+    return time_program(times, q, T_R_H, idx, T_EE_H, humerus_length, name, sub, s, model)
+
+
+def time_program(times: Array, q: Array, T_R_H: Array, idx: NDArray[np.int_], T_EE_H: Array,
+                 humerus_length: float, name: str, sub: SubsampleResult, s: ProgramSettings,
+                 model: RobotModel, requested: Array | None = None,
+                 q_points: Array | None = None) -> MotionProgram:
+    """Time the waypoints ``idx`` of a mapped trajectory (``q`` (N, 6) at ``times``, humerus
+    poses ``T_R_H``): each segment gets ``requested`` (default: its recorded duration), never
+    less than the minimum segment time nor than its joint motion needs at the speed limits,
+    rounded to whole ITP periods without drift. ``q_points`` (K, 6) overrides the programmed
+    joints (refinement); the errors are always those of the recorded frames ``idx``."""
+    min_seg = s.min_segment
+    qk = q[idx] if q_points is None else np.asarray(q_points, dtype=float)
+    if requested is None:
+        requested = np.diff(times[idx])
     # time each segment needs at the joint speed limits (controller convention, J3 rule)
-    needed = np.max(velocity_utilisation(np.diff(q[idx], axis=0), model.limits), axis=1)
+    needed = np.max(velocity_utilisation(np.diff(qk, axis=0), model.limits), axis=1)
+    needed = np.maximum(needed, min_seg)
     if s.itp_quantize:
         qd = quantize_durations(requested, s.itp_s, min_durations_s=needed)
         durations, timing_error = qd.durations_s, qd.max_time_error_s
     else:
-        durations, timing_error = requested, 0.0
+        durations = np.maximum(requested, needed)
+        timing_error = float(np.max(np.abs(np.cumsum(durations) - np.cumsum(requested))))
     speeds = None
     if s.timing == "speed":
         if s.speed_unit == "deg/sec":
@@ -150,17 +182,34 @@ def build_program(times: Array, q: Array, T_EE_H: Array, humerus_length: float, 
         else:
             size = 1000.0 * np.linalg.norm(np.diff(T_R_H[idx, :3, 3], axis=0), axis=1)
         speeds = np.maximum(np.round(s.speed_multiplier * size / requested), 1.0)
-    if s.min_segment_s > 0:                 # errors of the waypoints actually programmed
-        sub = dataclasses.replace(sub, indices=idx, keep_fraction=len(idx) / len(times),
-                                  errors=SubsampleErrors(
-                                      shape=shape_errors(T_R_H, humerus_length, idx),
-                                      path=path_errors(times, T_R_H, humerus_length, idx),
-                                      indices=idx))
-    return MotionProgram(name=name, times=times[idx], q=q[idx], indices=idx,
+    # errors of the waypoints actually programmed; J moves interpolate in joint space
+    if s.timing == "sec" and s.move == "J":
+        path = joint_path_errors(times, q, T_EE_H, humerus_length, idx, model)
+    else:
+        path = path_errors(times, T_R_H, humerus_length, idx)
+    sub = dataclasses.replace(sub, indices=idx, keep_fraction=len(idx) / len(times),
+                              errors=SubsampleErrors(
+                                  shape=shape_errors(T_R_H, humerus_length, idx),
+                                  path=path, indices=idx))
+    return MotionProgram(name=name, times=times[idx], q=qk, indices=idx,
                          durations_s=durations, speeds=speeds,
                          timing_error_s=float(timing_error), subsample=sub,
                          T_EE_H=np.asarray(T_EE_H, dtype=float),
                          humerus_length=float(humerus_length), settings=s)
+
+
+def joint_path_errors(times: Array, q: Array, T_EE_H: Array, humerus_length: float,
+                      indices: NDArray[np.int_], model: RobotModel | None = None) -> Array:
+    """Time-parameterized errors (N, 3) ``[proximal m, distal m, rotation deg]`` of J moves:
+    the joints are interpolated linearly between the kept frames at the recorded ``times`` (as
+    the controller interpolates a J move), and the humerus follows by FK; compared with the
+    humerus of every recorded frame ``q`` (N, 6)."""
+    model = model or m20ia()
+    idx = np.asarray(indices, dtype=np.intp)
+    t = np.asarray(times, dtype=float)
+    q_hat = np.stack([np.interp(t, t[idx], q[idx, j]) for j in range(6)], axis=1)
+    q_hat[idx] = q[idx]
+    return pose_errors(fk(model, q_hat, T_EE_H), fk(model, q, T_EE_H), humerus_length)
 
 
 def spaced(times: Array, indices: NDArray[np.int_], min_segment_s: float) -> NDArray[np.int_]:

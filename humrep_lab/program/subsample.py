@@ -607,6 +607,13 @@ def path_errors(times: ArrayLike, T_R_H: ArrayLike, humerus_length: float,
     idx = _check_indices(indices, len(T))
     That = interpolate_poses(t[idx], T[idx], t)
     That[idx] = T[idx]
+    return pose_errors(That, T, humerus_length)
+
+
+def pose_errors(That: Array, T: Array, humerus_length: float) -> Array:
+    """Errors (N, 3) ``[proximal m, distal m, rotation deg]`` of poses ``That`` against ``T``
+    (both (N, 4, 4), humerus in one fixed frame): head-centre distance, distal-point (``p - L z``)
+    distance and the angle of ``R_hat^T R``."""
     dp = That[:, :3, 3] - T[:, :3, 3]
     dd = dp - humerus_length * (That[:, :3, 2] - T[:, :3, 2])
     dR = log_so3(np.swapaxes(That[:, :3, :3], 1, 2) @ T[:, :3, :3])

@@ -34,8 +34,47 @@ def mapped(n: int = 400, rate: float = 200.0):
 @pytest.fixture(scope="module")
 def program():
     t, q = mapped()
-    mp = build_program(t, q, T_EE_H, 0.3, "TEST_PROG")
+    mp = build_program(t, q, T_EE_H, 0.3, "TEST_PROG", ProgramSettings(min_segment_s=0.0))
     return t, q, mp
+
+
+def test_default_segments_are_never_shorter_than_the_planner_line_time():
+    from instruments.fanuc.controller_model import ControllerSettings, simulate
+
+    t, q = mapped()
+    line = ControllerSettings().min_segment_s
+    mp = build_program(t, q, T_EE_H, 0.3, "TEST_PROG")
+    assert ProgramSettings().min_segment == line
+    assert mp.durations_s.min() >= line - 1e-12
+    # whole ticks without drift: every waypoint within half a tick of its recorded time
+    cum = np.concatenate([[0.0], np.cumsum(mp.durations_s)])
+    assert np.abs(cum - (mp.times - mp.times[0])).max() <= 0.004 + 1e-12
+    assert mp.timing_error_s <= 0.004 + 1e-12
+    # and the planner's own model then predicts no line falls behind for processing
+    run = simulate(to_tp(mp)[0])
+    assert not any("min_segment" in tags for tags in run.segment_limited_by)
+    dense = build_program(t, q, T_EE_H, 0.3, "TEST_PROG", ProgramSettings(min_segment_s=0.0))
+    assert dense.durations_s.min() < line
+
+
+def test_j_move_path_errors_follow_joint_interpolation():
+    from humrep_lab.program.subsample import path_errors
+
+    t, q = mapped()
+    mp = build_program(t, q, T_EE_H, 0.3, "TEST_PROG")
+    idx = mp.indices
+    err = mp.subsample.errors.path
+    # independent: one frame between two waypoints, joints interpolated by hand, then FK
+    k = int(np.flatnonzero(np.diff(idx) > 1)[len(idx) // 2])
+    i = idx[k] + 1
+    w = (t[i] - t[idx[k]]) / (t[idx[k + 1]] - t[idx[k]])
+    q_i = (1 - w) * q[idx[k]] + w * q[idx[k + 1]]
+    T_hat, T_true = fk(MODEL, q_i, T_EE_H), fk(MODEL, q[i], T_EE_H)
+    assert err[i, 0] == pytest.approx(np.linalg.norm(T_hat[:3, 3] - T_true[:3, 3]), rel=1e-9)
+    np.testing.assert_array_equal(err[idx], 0.0)
+    # not the straight-line (Cartesian) interpolation
+    cart = path_errors(t, fk(MODEL, q, T_EE_H), 0.3, idx)
+    assert np.abs(cart - err).max() > 1e-5
 
 
 def test_waypoints_and_timing(program):
@@ -207,3 +246,27 @@ def test_speed_timing_in_mm_per_second_like_the_linear_writer():
     np.testing.assert_allclose([m.speed for m in motions], expected, atol=0)
     with pytest.raises(HumrepError, match="speed_unit"):
         ProgramSettings(speed_unit="in/sec")  # type: ignore[arg-type]
+
+
+def test_program_check_names_the_lines_the_model_predicts_to_fall_behind(capsys, mapping_dir,
+                                                                         tmp_path):
+    code, _, _ = run(capsys, "program", mapping_dir, "--out", tmp_path, "--name", "DENSE",
+                     "--min-segment-ms", "0")
+    assert code == 0
+    code, out, _ = run(capsys, "program", "check", tmp_path / "DENSE.LS")
+    doc = json.loads(out)
+    assert code == 0 and doc["valid"]                   # a warning, not an error
+    behind = doc["predicted"]["lines_behind"]
+    assert behind and doc["predicted"]["achieved_s"] > doc["predicted"]["programmed_s"]
+    # every named line is one of the short segments (< the 24 ms line time)
+    from instruments.fanuc.ls import load_ls
+
+    prog = load_ls(tmp_path / "DENSE.LS")
+    by_line = {m.line: m for m in prog.motions()}
+    assert any(f"line {behind[0]}:" in w and "line processing" in w for w in doc["warnings"])
+    assert min(by_line[n].speed for n in behind) < 0.024
+    # the default program asks for nothing the model cannot do: no line falls behind
+    code, _, _ = run(capsys, "program", mapping_dir, "--out", tmp_path, "--name", "SPACED")
+    code, out, _ = run(capsys, "program", "check", tmp_path / "SPACED.LS")
+    spaced_doc = json.loads(out)
+    assert not [w for w in spaced_doc["warnings"] if "line processing" in w]
