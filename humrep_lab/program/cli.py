@@ -53,6 +53,15 @@ def _mapping_source(source: Path, args: argparse.Namespace):
 
 
 def _program(args: argparse.Namespace) -> int:
+    if args.items[0] == "refine":
+        from humrep_lab.program.refine_cli import run_refine
+
+        if len(args.items) != 1:
+            raise InputFormatError("unexpected arguments", field="refine",
+                                   expected="humrep program refine --desired TRIAL --mapping "
+                                   "M.json --program FILE.LS (--achieved RUN | --plant P) "
+                                   "--out DIR")
+        return run_refine(args)
     if args.items[0] == "check":
         if len(args.items) != 2:
             raise InputFormatError("expected one program", field="check",
@@ -254,9 +263,9 @@ def _simulate(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``program`` and ``simulate`` to the top-level parser."""
     p = sub.add_parser("program", help="write FANUC .LS programs from a mapping "
-                                       "(or: program check FILE.LS)")
+                                       "(or: program check FILE.LS; program refine ...)")
     p.add_argument("items", nargs="+", metavar="MAPPING_DIR_OR_JOINTS",
-                   help="a mapping folder or joints file; or `check FILE.LS`")
+                   help="a mapping folder or joints file; or `check FILE.LS`; or `refine`")
     p.add_argument("--out", default=".", metavar="DIR")
     p.add_argument("--keep", type=float, default=0.2, help="fraction of frames kept")
     p.add_argument("--uniform", action="store_true", help="uniform instead of non-uniform")
@@ -280,6 +289,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--toolframe", default=None, help="TF.csv, for a bare joints file")
     p.add_argument("--humerus-length", type=float, default=DEFAULT_HUMERUS_LENGTH_M,
                    help="m, if not recorded")
+    r = p.add_argument_group("program refine (iterative learning from runs)")
+    r.add_argument("--desired", default=None, metavar="TRIAL", help="the desired trial")
+    r.add_argument("--mapping", default=None, metavar="M.json",
+                   help="the mapping report (its .joints.parquet beside it)")
+    r.add_argument("--program", default=None, metavar="FILE.LS",
+                   help="the program that was run (NAME.program.json beside it is used)")
+    r.add_argument("--achieved", default=None, metavar="RUN.parquet",
+                   help="what the robot did (t, q1..q6 on the controller's clock): one "
+                        "refinement step")
+    r.add_argument("--plant", default=None, metavar="plant.toml",
+                   help="iterate on a simulated controller (humrep sim plant)")
+    r.add_argument("--iterations", type=int, default=3, metavar="N",
+                   help="refinements at most with --plant (default 3)")
+    r.add_argument("--json", action="store_true", help="one JSON line")
     p.set_defaults(func=_program)
 
     s = sub.add_parser("simulate", help="predict the execution of a .LS program")

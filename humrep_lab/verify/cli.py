@@ -92,7 +92,8 @@ def settings_from_args(args: argparse.Namespace):
 
     return VerifySettings(
         cutoff_hz=None if args.cutoff == 0 else args.cutoff, order=args.order,
-        estimate_rate=not args.fixed_rate, frame_fit=args.frame_fit,
+        estimate_rate=args.fit_rate, max_clock_drift=0.0 if args.fixed_rate else 0.0005,
+        frame_fit=args.frame_fit or ("none" if args.mapping else "yaw"),
         activity=args.activity, trim_frames=tuple(args.trim) if args.trim else None,
         pass_metric=args.pass_metric)
 
@@ -130,6 +131,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"out": str(args.out), "frames": doc["frames"], "axes": doc["axes"],
                           "alignment": doc["alignment"], "nmae_percent": doc["nmae_percent"],
                           "goals_percent": doc["goals_percent"], "pass": doc["pass"],
+                          "tempo": doc["tempo"], "calibration_error": doc["calibration_error"],
                           "all_pass": ok,
                           "kinetics_percent": None if kin is None else {
                               name: {"nmae": e["nmae_percent"],
@@ -158,6 +160,9 @@ def run(args: argparse.Namespace) -> int:
                             f"({kin['errors'][name]['nmae_percent']:.1f}, "
                             f"{kin['errors'][name]['error_at_peak_percent']:.1f})"
                             for name in ("axial_force", "bending_moment", "torsional_moment")))
+        tp = doc["tempo"]
+        print(f"  tempo error {tp['error_percent']:+.3f} % (goal ±{tp['goal_percent']:g} %, "
+              f"{'yes' if tp['pass'] else 'NO'}; clock: {tp['clock']})")
         for note in doc["notes"]:
             print(f"  note: {note}")
         names = ["verification.json", "signals.parquet"]
@@ -187,9 +192,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    default=8.0, help="Butterworth cut-off of the achieved, Hz (0: no filter)")
     p.add_argument("--order", type=number(int, minimum=1, what="an order >= 1"), default=4)
     p.add_argument("--fixed-rate", action="store_true",
-                   help="align the offset only (rate 1, as the reference)")
-    p.add_argument("--frame-fit", choices=("yaw", "none"), default="yaw",
-                   help="for measured poses: fit yaw + translation (default) or trust the frame")
+                   help="offset only, no clock-drift fit either (rate 1, as the reference); "
+                        "by default a drift within +-0.05 %% is fitted and any larger rate is "
+                        "reported as tempo error, not absorbed")
+    p.add_argument("--fit-rate", action="store_true",
+                   help="fit the clock rate freely within +-10 %% (absorbs a slow replay: "
+                        "flatters; for comparison only)")
+    p.add_argument("--frame-fit", choices=("yaw", "none"), default=None,
+                   help="for measured poses: fit yaw + translation, or trust the frame and "
+                        "report the residual as calibration error (default: none with "
+                        "--mapping, whose T_R_MC maps the robot frame into the lab; else yaw)")
     p.add_argument("--activity", default=None, help="JJ, JL, JO, IR or GENERIC (default: the "
                                                     "trial's)")
     p.add_argument("--trim", type=number(int, minimum=0, what="a frame count >= 0"), nargs=2,

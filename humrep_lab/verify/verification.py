@@ -18,8 +18,13 @@ coarse time alignment on yaw- and translation-invariant signals (height and the 
 components of the humerus axes) gives correspondences for the frame fit, then fit and time
 alignment alternate twice. (3) The time alignment ``tau = offset + rate t`` maximises the
 normalised cross-correlation of positions and rotation vectors together
-(:func:`humrep_lab.verify.align.align_time`). (4) The statistics window is the desired frames
-whose aligned time lies inside the achieved record, minus the activity's trimmed end frames
+(:func:`humrep_lab.verify.align.align_time`). The achieved clock is trusted, not fitted
+(verification that cannot flatter): only the offset is aligned (the study's method); the rate
+that would fit best is measured anyway and reported as the *tempo error* (a replay 8 % slow
+fails, whatever its shape, :data:`TEMPO_GOAL_PERCENT`); a clock-drift fit is used only when the
+fitted rate lies within ``max_clock_drift`` (±0.05 %, a physical bound for crystal clocks).
+``estimate_rate=True`` restores the old free rate fit. (4) The statistics window is the desired
+frames whose aligned time lies inside the achieved record, minus the activity's trimmed end frames
 (:data:`TRIM_FRAMES`). (5) Positions and orientations are taken relative to the desired first
 waypoint (``origin="desired"``; ``"own"`` is the paper's Eq 11, each relative to its own first
 waypoint), velocities and accelerations are differentiated on each signal's own clock
@@ -42,7 +47,7 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab import __version__
-from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.fileio import atomic_path, atomic_write, json_safe
 from humrep_lab.geometry import interpolate_poses
 from humrep_lab.motion.activities import Activity, activity_of, parse_activity
 from humrep_lab.motion.smoothing import smooth_butterworth
@@ -83,14 +88,43 @@ smoothed like a jumping jack)."""
 
 _UNIFORM_RTOL = 1e-3
 
+TEMPO_GOAL_PERCENT = 1.0
+"""A replay whose fitted rate differs from 1 by more than this (%) fails: its duration is not
+within 1 % of the recording's (the issue's goal; the study tuned a speed multiplier instead)."""
+
+
+@dataclass(frozen=True)
+class Tempo:
+    """The achieved tempo: ``fitted_rate`` the rate (achieved s per desired s) that would fit
+    best, ``used_rate`` the one the comparison used (1 unless inside the drift bound or
+    ``estimate_rate``), ``clock``: ``"offset_only"``, ``"drift_fit"`` or ``"rate_fit"``."""
+
+    fitted_rate: float
+    used_rate: float
+    clock: str
+    goal_percent: float = TEMPO_GOAL_PERCENT
+
+    @property
+    def error_percent(self) -> float:
+        """(fitted rate - 1) in %: positive = the replay is slow."""
+        return (self.fitted_rate - 1.0) * 100.0
+
+    @property
+    def passed(self) -> bool:
+        """|tempo error| within the goal."""
+        return bool(np.isfinite(self.fitted_rate) and abs(self.error_percent)
+                    <= self.goal_percent)
+
 
 @dataclass(frozen=True)
 class VerifySettings:
     """Settings of :func:`verify` (every default stated here once).
 
     ``cutoff_hz``/``order``: Butterworth low-pass of the achieved poses (None: no filter);
-    ``filter_desired``: filter the desired too; ``estimate_rate``/``max_rate_error``: search the
-    clock rate within ``1 +- max_rate_error`` (False: rate 1, the reference); ``min_overlap``:
+    ``filter_desired``: filter the desired too; ``max_rate_error``: the fitted rate (the tempo
+    error) is searched within ``1 +- max_rate_error``; it is used for the comparison only inside
+    ``1 +- max_clock_drift`` (clock drift) or with ``estimate_rate`` (the old, flattering free
+    fit), else the comparison is offset-only (rate 1, the reference); ``min_overlap``:
     fraction of the desired trial the achieved record must cover; ``frame_fit``: ``"yaw"`` fits
     yaw + translation for a tracked Trajectory, ``"none"`` trusts its frame; ``origin``:
     ``"desired"`` or ``"own"`` first waypoint; ``derivative_clock``: ``"achieved"`` (physical)
@@ -103,8 +137,9 @@ class VerifySettings:
     cutoff_hz: float | None = 8.0
     order: int = 4
     filter_desired: bool = False
-    estimate_rate: bool = True
+    estimate_rate: bool = False
     max_rate_error: float = 0.10
+    max_clock_drift: float = 0.0005
     min_overlap: float = 0.5
     frame_fit: Literal["yaw", "none"] = "yaw"
     origin: Literal["desired", "own"] = "desired"
@@ -121,6 +156,7 @@ class VerifySettings:
              "cutoff_hz", "a cut-off > 0 Hz or None"),
             (isinstance(self.order, int) and self.order >= 1, "order", "an integer >= 1"),
             (0 <= self.max_rate_error < 0.5, "max_rate_error", "0 <= value < 0.5"),
+            (0 <= self.max_clock_drift <= 0.01, "max_clock_drift", "0 <= value <= 0.01"),
             (0 < self.min_overlap <= 1, "min_overlap", "0 < value <= 1"),
             (self.frame_fit in ("yaw", "none"), "frame_fit", "'yaw' or 'none'"),
             (self.origin in ("desired", "own"), "origin", "'desired' or 'own'"),
@@ -214,6 +250,10 @@ class VerificationResult:
     passed: Mapping[str, bool]
     settings: VerifySettings = field(default_factory=VerifySettings)
     notes: tuple[str, ...] = ()
+    tempo: Tempo | None = None
+    calibration_error: Mapping[str, object] | None = None
+    """With trusted frames (``frame_fit="none"`` on measured poses): the yaw (deg) and
+    translation (m) a yaw + translation fit would still have absorbed."""
 
     @property
     def frames(self) -> int:
@@ -222,8 +262,8 @@ class VerificationResult:
 
     @property
     def all_passed(self) -> bool:
-        """True when every variable meets its goal."""
-        return all(self.passed.values())
+        """True when every variable meets its goal and the tempo is within its goal."""
+        return all(self.passed.values()) and (self.tempo is None or self.tempo.passed)
 
 
 # -- helpers ---------------------------------------------------------------------------------
@@ -294,9 +334,11 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
             raise VerificationError("achieved: times are not strictly increasing")
         T_a = achieved_from_joints(achieved.q, achieved.T_R_MC, achieved.T_EE_H, model)
         fit = False
+        residual_wanted = False
     elif isinstance(achieved, Trajectory):
         t_a, T_a = achieved.times, achieved.T_lab_humerus
         fit = s.frame_fit == "yaw"
+        residual_wanted = s.frame_fit == "none"
     else:
         raise VerificationError(f"achieved: expected a Trajectory or AchievedJoints, got "
                                 f"{type(achieved).__name__}")
@@ -309,7 +351,7 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
     T_ref = T_d[0]
     sig_d = _pose_channels(T_d, T_ref)
     pose_groups = [[0, 1, 2], [3, 4, 5]]
-    kw = dict(estimate_rate=s.estimate_rate, max_rate_error=s.max_rate_error,
+    kw = dict(estimate_rate=s.max_rate_error > 0, max_rate_error=s.max_rate_error,
               min_overlap=s.min_overlap)
     G = np.eye(4)
     if fit:
@@ -329,6 +371,8 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
                             **kw)
     else:
         ta = align_time(t_d, sig_d, t_a, _pose_channels(T_a, T_ref), groups=pose_groups, **kw)
+    ta, tempo = _tempo_policy(ta, t_d, sig_d, t_a, _pose_channels(G @ T_a, T_ref), pose_groups,
+                              s, notes)
     T_a = G @ T_a
     yaw = float(np.degrees(np.arctan2(G[1, 0], G[0, 0])))
 
@@ -348,6 +392,16 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
     sel = np.flatnonzero(win)
     first, last = int(sel[0]), int(sel[-1])
     tau = tau_all[win]
+    calibration = None
+    if residual_wanted:      # known frames: the residual a fit would absorb is reported
+        length = s.length_scale_m or desired.humerus_length_or_default
+        res = fit_yaw_translation(T_d[win], interpolate_poses(t_a, T_a, tau), length)
+        calibration = {"yaw_deg": float(np.degrees(res.yaw_rad)),
+                       "translation_m": [float(v) for v in res.translation_m],
+                       "translation_mm_norm": float(np.linalg.norm(res.translation_m) * 1e3)}
+        notes.append(f"frames trusted (no yaw/translation fit); the residual a fit would absorb "
+                     f"is reported as calibration error: yaw {calibration['yaw_deg']:.3f} deg, "
+                     f"translation {calibration['translation_mm_norm']:.2f} mm")
 
     # -- signals -------------------------------------------------------------------------
     kin_d = kinematic_signals(t_d, T_d, T_ref).take(win)
@@ -393,7 +447,28 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
                             translation_m=tuple(float(v) for v in G[:3, 3]),
                             correlation=ta.correlation),
         axes=axes, R_axes_lab=A, nmae_percent=nmae, spans=spans,
-        passed=passes(nmae, s.pass_metric), settings=s, notes=tuple(notes))
+        passed=passes(nmae, s.pass_metric), settings=s, notes=tuple(notes), tempo=tempo,
+        calibration_error=calibration)
+
+
+def _tempo_policy(ta: TimeAlignment, t_d: Array, sig_d: Array, t_a: Array, sig_a: Array,
+                  groups: list[list[int]], s: VerifySettings, notes: list[str]
+                  ) -> tuple[TimeAlignment, Tempo]:
+    """The alignment the comparison uses, from the free fit ``ta``: itself with
+    ``estimate_rate`` or inside the drift bound, else the offset-only alignment (rate 1)."""
+    fitted = float(ta.rate)
+    if s.estimate_rate:
+        notes.append(f"clock rate fitted freely ({fitted:.5f}): the comparison absorbs any "
+                     "tempo error (estimate_rate)")
+        return ta, Tempo(fitted, fitted, "rate_fit")
+    if abs(fitted - 1.0) <= s.max_clock_drift:
+        return ta, Tempo(fitted, fitted, "drift_fit")
+    fixed = align_time(t_d, sig_d, t_a, sig_a, groups=groups, estimate_rate=False,
+                       min_overlap=s.min_overlap)
+    notes.append(f"tempo error {(fitted - 1) * 100:+.2f} % (fitted rate {fitted:.5f}) is "
+                 f"outside the clock-drift bound ±{s.max_clock_drift * 100:g} %: compared on "
+                 "the achieved clock, offset only")
+    return fixed, Tempo(fitted, 1.0, "offset_only")
 
 
 def _as_pose(R: Array) -> Array:
@@ -427,6 +502,13 @@ def summary(result: VerificationResult) -> dict:
         "goals_percent": {k: int(g) if float(g).is_integer() else g
                           for k, g in GOALS_PERCENT.items()},
         "pass": {v: bool(r.passed[v]) for v in VARIABLES},
+        "tempo": None if r.tempo is None else {
+            "fitted_rate": _num(r.tempo.fitted_rate, 9), "used_rate": _num(r.tempo.used_rate, 9),
+            "clock": r.tempo.clock, "error_percent": _num(r.tempo.error_percent, 6),
+            "goal_percent": r.tempo.goal_percent, "pass": r.tempo.passed},
+        "all_pass": r.all_passed,
+        "calibration_error": None if r.calibration_error is None else json_safe(
+            r.calibration_error),
         "settings": r.settings.as_dict(),
         "humrep_lab_version": __version__,
         # additions beyond the contract (readers may ignore them)
@@ -468,6 +550,18 @@ def write_verification(result: VerificationResult, out_dir: str | Path) -> dict:
     return doc
 
 
-__all__ = ["TRIM_FRAMES", "AchievedJoints", "Alignment", "TimeAlignment", "VerificationError",
-           "VerificationResult", "VerifySettings", "signals_frame", "summary", "verify",
-           "write_verification"]
+__all__ = [
+    "TEMPO_GOAL_PERCENT",
+    "TRIM_FRAMES",
+    "AchievedJoints",
+    "Alignment",
+    "Tempo",
+    "TimeAlignment",
+    "VerificationError",
+    "VerificationResult",
+    "VerifySettings",
+    "signals_frame",
+    "summary",
+    "verify",
+    "write_verification",
+]

@@ -1,0 +1,455 @@
+"""Refinement: correct segment times and waypoints from what the robot did (iterative learning).
+
+The study fixed a slow replay with a speed multiplier tuned by hand per trial. Here run k's
+measured motion shapes program k+1, without knowing the controller's constants (line time,
+acceleration filter, look-ahead, CNT behaviour): only the achieved joints on the controller's
+clock are used (a model prediction, a plant, or the controller's joint stream).
+
+One step (:func:`refine_step`), all in joint space, URDF rad, seconds:
+
+1. **Pass times.** For every interior waypoint k (programmed joints ``q_k``, recorded time
+   ``t_k``) the time ``p_k`` at which the achieved joints cross the hyperplane through the
+   *desired* waypoint normal to the desired direction of travel ``q_{k+1} − q_{k−1}`` (joints
+   weighted by 1 / speed limit), the crossing closest to where the run's overall pace puts it.
+   Waypoints where the desired motion nearly stops give no reliable crossing; their pass times
+   are interpolated from their neighbours.
+2. **Timing (ILC on the cumulative times).** With the constant delay ``o = median(p_k − t_k)``
+   (the filter delay; verification aligns the same offset) the timing error is
+   ``e_k = p_k − o − t_k`` and the programmed time of waypoint k moves by ``−e_k``: a waypoint
+   reached late is programmed earlier. Where the controller stretched segments (the achieved
+   spacing exceeds the programmed one by more than the run's typical excess), the largest
+   spacing it enforced is the *learned floor*; waypoints whose new segment would be shorter than
+   that are dropped (segments merged), since the controller cannot follow them.
+3. **Path (ILC on the waypoints).** Each interior waypoint moves by ``gain`` × (desired joints
+   − achieved joints at its pass time), clipped per iteration, pre-compensating the corner
+   cutting of blending; first and last waypoints stay exact (the replay starts and ends at
+   rest on the mapped poses).
+
+:func:`refine` iterates program → run (any ``execute`` callable, e.g. a plant) → metrics →
+program, and stops when every goal is met or after ``iterations`` refinements.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from humrep_lab.errors import HumrepError
+from humrep_lab.program.motion_program import (
+    MotionProgram,
+    ProgramSettings,
+    time_program,
+)
+from humrep_lab.robot.kinematics import fk
+from humrep_lab.robot.limits import velocity_utilisation
+from humrep_lab.robot.model import RobotModel, m20ia
+
+Array = NDArray[np.float64]
+
+LOAD_GOAL_PERCENT = 10.0
+"""Interface loads at their peak within 10 %: the paper's normalised error-at-peak (|desired −
+achieved| at the desired peak, % of the span) of every load (the issue's goal; the study
+reported it without a goal). The error of the achieved maximum itself (``peak_error_percent``)
+is reported too; it follows single spikes and is not a goal."""
+DURATION_GOAL_PERCENT = 1.0
+
+
+@dataclass(frozen=True)
+class RefineSettings:
+    """Settings of the refinement (each default stated once)."""
+
+    iterations: int = 3
+    """Refined programs at most (iteration 0 is the initial program)."""
+    timing_gain: float = 1.0
+    """Fraction of the measured timing error removed per iteration (1: dp/dC = 1 when the
+    controller follows the programmed times)."""
+    path_gain: float = 0.7
+    """Fraction of the measured joint error at the pass time added to each waypoint."""
+    max_step_rad: float = float(np.radians(3.0))
+    """Largest waypoint change per iteration and joint (rad)."""
+    reliable_speed: float = 0.02
+    """A waypoint's pass time is measured only where the desired speed is at least this
+    fraction of the joint speed limits (weighted norm); elsewhere it is interpolated."""
+    gate_s: float = 0.05
+    """A crossing counts only within the neighbouring segments' length plus this (weighted
+    joints: s at full speed) of the waypoint: room for corner cutting."""
+    max_slowdown: float = 3.0
+    """A waypoint is searched no later than this many times its recorded spacing after the
+    previous one."""
+    stretch_margin_s: float = 0.004
+    """A segment counts as stretched by the controller when its achieved spacing exceeds the
+    programmed one by this much more than the run's median excess (half an ITP period)."""
+
+    def __post_init__(self) -> None:
+        if self.iterations < 0:
+            raise HumrepError(f"iterations: expected >= 0, got {self.iterations}")
+        if not (0 < self.timing_gain <= 1.5 and 0 <= self.path_gain <= 1.5):
+            raise HumrepError("timing_gain in (0, 1.5] and path_gain in [0, 1.5] expected")
+
+
+@dataclass(frozen=True, eq=False)
+class Desired:
+    """What the replay should do: the mapped joints ``q`` (N, 6) at the recorded ``times`` (N,),
+    the tool frame ``T_EE_H`` and humerus length (m)."""
+
+    times: Array
+    q: Array
+    T_EE_H: Array
+    humerus_length: float
+
+    def joints_at(self, t: Array) -> Array:
+        """Mapped joints (M, 6) at recorded times ``t`` (linear interpolation)."""
+        return np.stack([np.interp(t, self.times, self.q[:, j]) for j in range(6)], axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class Measurement:
+    """What one run did at the waypoints: pass times ``p`` (K,) on the run's clock, which were
+    measured (``reliable``), the delay ``offset_s``, the timing errors ``timing_error_s`` (K,),
+    achieved segment spacings ``achieved_s`` (K−1,), the joints at the pass times ``q_at_pass``
+    (K, 6), and the floor the controller enforced (s, NaN if none was seen)."""
+
+    p: Array
+    reliable: NDArray[np.bool_]
+    offset_s: float
+    timing_error_s: Array
+    achieved_s: Array
+    q_at_pass: Array
+    floor_s: float
+    typical_excess_s: float
+
+    @property
+    def tempo(self) -> float:
+        """Achieved / recorded duration between the first and last measured waypoints."""
+        k = np.flatnonzero(self.reliable)
+        if len(k) < 2:
+            return float("nan")
+        t = self.p - self.offset_s - self.timing_error_s   # recorded times
+        return float((self.p[k[-1]] - self.p[k[0]]) / (t[k[-1]] - t[k[0]]))
+
+
+def _weights(model: RobotModel) -> Array:
+    return 1.0 / np.asarray(model.limits.velocity, dtype=float)
+
+
+def measure(desired: Desired, mp: MotionProgram, run_t: Array, run_q: Array,
+            settings: RefineSettings = RefineSettings(),
+            model: RobotModel | None = None) -> Measurement:
+    """Pass times and errors of a run (``run_t`` (M,) s, ``run_q`` (M, 6) URDF rad) of program
+    ``mp`` (step 1 of the module docstring)."""
+    model = model or m20ia()
+    w = _weights(model)
+    t_rec = mp.times - mp.times[0]
+    q_des = desired.q[mp.indices]                    # desired (not programmed) waypoints
+    K = len(q_des)
+    run_t = np.asarray(run_t, dtype=float)
+    run_q = np.asarray(run_q, dtype=float)
+    if run_q.shape != (len(run_t), 6) or len(run_t) < 3:
+        raise HumrepError(f"run: expected times (M >= 3,) and joints (M, 6), got {run_t.shape} "
+                          f"and {run_q.shape}")
+    # hyperplane crossings, all waypoints x all samples at once
+    u = np.zeros((K, 6))
+    u[1:-1] = (q_des[2:] - q_des[:-2]) * w
+    du = np.linalg.norm(u, axis=1)            # s at full speed (weighted joints)
+    dt2 = np.zeros(K)
+    dt2[1:-1] = t_rec[2:] - t_rec[:-2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        reliable = (du / np.where(dt2 > 0, dt2, np.inf)) >= settings.reliable_speed
+    reliable[[0, -1]] = False
+    un = u / np.where(du > 0, du, 1.0)[:, None]
+    F = np.einsum("kj,mj->km", un, run_q * w) - np.sum(un * q_des * w, axis=1)[:, None]
+    cross = (F[:, :-1] <= 0) & (F[:, 1:] > 0)
+    # only crossings near the waypoint (the hyperplane is infinite): within the neighbouring
+    # segments' length plus a margin for corner cutting
+    near = np.linalg.norm((run_q[None, :-1, :] - q_des[:, None, :]) * w, axis=2)
+    cross &= near <= (du + settings.gate_s)[:, None]
+    frac = F[:, :-1] / np.where(cross, F[:, :-1] - F[:, 1:], 1.0)
+    tc = run_t[:-1][None, :] + frac * np.diff(run_t)[None, :]
+    # in order: the first crossing after the previous waypoint's pass time, no later than a
+    # few times its recorded spacing (a periodic motion crosses the same plane every cycle)
+    speed = np.linalg.norm(np.diff(run_q, axis=0) * w, axis=1) / np.diff(run_t)
+    moving = np.flatnonzero(speed > 1e-3 * max(float(speed.max()), 1e-12))
+    last = float(run_t[moving[0]]) if len(moving) else float(run_t[0])
+    t_last = 0.0
+    p = np.full(K, np.nan)
+    for k in np.flatnonzero(reliable):
+        horizon = last + settings.max_slowdown * (t_rec[k] - t_last) + settings.gate_s * 3
+        cand = np.flatnonzero(cross[k] & (tc[k] > last) & (tc[k] <= horizon))
+        if len(cand):
+            p[k] = last = tc[k, cand[0]]
+            t_last = t_rec[k]
+        else:
+            reliable[k] = False
+    if reliable.sum() < 2:
+        raise HumrepError("refinement: fewer than 2 waypoints measured in the run (does the "
+                          "run belong to this program?)")
+    r = np.flatnonzero(reliable)
+    offset = float(np.median(p[r] - t_rec[r]))
+    p = np.interp(t_rec, t_rec[r], p[r], left=np.nan, right=np.nan)
+    p = _fill_ends(p, t_rec)          # ends: the recorded spacing from the nearest measured
+    err = p - offset - t_rec
+    q_at = np.stack([np.interp(p, run_t, run_q[:, j]) for j in range(6)], axis=1)
+    achieved = np.diff(p)
+    both = reliable[:-1] & reliable[1:]
+    typical, floor = _fit_spacing(mp.durations_s[both], achieved[both])
+    return Measurement(p=p, reliable=reliable, offset_s=offset, timing_error_s=err,
+                       achieved_s=achieved, q_at_pass=q_at, floor_s=floor,
+                       typical_excess_s=typical)
+
+
+def _fit_spacing(D: Array, a: Array) -> tuple[float, float]:
+    """Identify, from programmed durations ``D`` and achieved spacings ``a`` (s), the model
+    ``a = max(F, D + g)``: the time ``g`` the controller adds to every segment (blending, CNT
+    gaps) and the spacing floor ``F`` it enforces (line processing); least absolute deviations
+    over a grid (1 ms). ``F`` is NaN when no segment is limited by it."""
+    if len(D) < 3:
+        return 0.0, float("nan")
+    gs = np.arange(-0.010, 0.060, 0.001)
+    Fs = np.arange(0.0, 0.120, 0.001)
+    pred = np.maximum(Fs[:, None, None], D[None, None, :] + gs[None, :, None])
+    cost = np.sum(np.abs(a[None, None, :] - pred), axis=2)
+    i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    g, F = float(gs[j]), float(Fs[i])
+    limited = D + g + 0.002 < F
+    g0 = float(np.median(a - D))
+    without = float(np.sum(np.abs(a - D - g0)))
+    # a floor only when it explains the spacings clearly better than a constant excess
+    if limited.sum() < max(5, 0.25 * len(D)) or cost[i, j] > 0.8 * without:
+        return g0, float("nan")
+    return g, F
+
+
+def _fill_ends(p: Array, t: Array) -> Array:
+    """Fill NaN at the ends of p by the recorded spacing from the nearest value."""
+    ok = np.flatnonzero(np.isfinite(p))
+    p = p.copy()
+    p[: ok[0]] = p[ok[0]] - (t[ok[0]] - t[: ok[0]])
+    p[ok[-1] + 1:] = p[ok[-1]] + (t[ok[-1] + 1:] - t[ok[-1]])
+    return p
+
+
+@dataclass
+class RefineState:
+    """What the refiner has learned so far (from runs only): the smallest programmed segment
+    the controller follows (s)."""
+
+    min_segment_s: float
+    history: list[dict] = field(default_factory=list)
+
+
+def _merge(C: Array, excess: float, floor: float, q: Array, model: RobotModel
+           ) -> NDArray[np.intp]:
+    """Positions of the waypoints kept (first and last always) so that every merged segment's
+    programmed time ``C[j] - C[i] + (merged - 1) · excess`` (a dropped waypoint also drops the
+    time the controller adds to each segment) is at least ``floor`` and at least what its joint
+    motion (``q`` (K, 6)) needs at the speed limits."""
+    keep = [0]
+    for j in range(1, len(C)):
+        n = j - keep[-1]
+        need = max(floor, float(np.max(velocity_utilisation(q[j] - q[keep[-1]],
+                                                            model.limits))))
+        if C[j] - C[keep[-1]] + (n - 1) * excess >= need - 1e-12:
+            keep.append(j)
+    if keep[-1] != len(C) - 1:
+        if len(keep) > 1:
+            keep[-1] = len(C) - 1
+        else:
+            keep.append(len(C) - 1)
+    return np.asarray(keep, dtype=np.intp)
+
+
+def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: RefineState,
+                settings: RefineSettings = RefineSettings(),
+                model: RobotModel | None = None) -> MotionProgram:
+    """Program k+1 from program k and its measurement (steps 2-3 of the module docstring)."""
+    model = model or m20ia()
+    s = settings
+    excess = max(m.typical_excess_s, 0.0)
+    # learned floor on programmed segments: the spacing the controller enforced, less the
+    # excess it adds to every segment
+    if np.isfinite(m.floor_s):
+        state.min_segment_s = max(state.min_segment_s, m.floor_s - excess)
+    C = np.concatenate([[0.0], np.cumsum(mp.durations_s)])
+    C_new = C - s.timing_gain * (m.timing_error_s - m.timing_error_s[0])
+    C_new[0] = 0.0
+    C_new = np.maximum.accumulate(C_new)
+    # path: move interior waypoints towards where the robot should have been
+    dq = desired.q[mp.indices] - m.q_at_pass
+    dq[[0, -1]] = 0.0
+    dq[~m.reliable] = 0.0
+    step = np.clip(s.path_gain * dq, -s.max_step_rad, s.max_step_rad)
+    q_new = mp.q + step
+    # merge segments the controller cannot follow (shorter than the learned floor)
+    keep_pos = _merge(C_new, excess, state.min_segment_s, q_new, model)
+    merged = np.diff(keep_pos) - 1
+    requested = np.diff(C_new[keep_pos]) + merged * excess
+    idx = mp.indices[keep_pos]
+    ps = dataclasses.replace(mp.settings, min_segment_s=state.min_segment_s)
+    T_R_H = fk(model, desired.q, desired.T_EE_H)
+    state.history.append({"min_segment_s": state.min_segment_s, "points": len(idx),
+                          "dropped": int(len(mp.indices) - len(idx)),
+                          "excess_ms": round(excess * 1e3, 3)})
+    return time_program(desired.times, desired.q, T_R_H, idx, desired.T_EE_H,
+                        desired.humerus_length, mp.name, mp.subsample, ps, model,
+                        requested=requested, q_points=q_new[keep_pos])
+
+
+def program_from_tp(program, desired: Desired, name: str | None = None,
+                    indices: NDArray[np.intp] | None = None,
+                    settings: ProgramSettings | None = None,
+                    model: RobotModel | None = None) -> MotionProgram:
+    """The :class:`MotionProgram` of a ``sec``-timed TP program replaying ``desired``: its
+    joints (controller convention → URDF), its segment times, and the mapped frames its
+    waypoints stand for (``indices``, e.g. from ``NAME.program.json``; else each waypoint's
+    nearest mapped frame, which must increase)."""
+    from humrep_lab.program.subsample import SubsampleErrors, SubsampleResult
+    from humrep_lab.robot.conventions import fanuc_to_urdf
+
+    model = model or m20ia()
+    motions = program.motions()
+    try:
+        q = fanuc_to_urdf(np.radians(program.joint_targets_deg()))
+    except ValueError as exc:
+        raise HumrepError(f"program {program.name}: {exc} (refinement needs joint "
+                          "positions)") from None
+    timed = motions[1:]
+    if len(timed) < 1 or any(m.unit != "sec" for m in timed):
+        raise HumrepError(f"program {program.name}: refinement needs `sec` timing on every "
+                          "motion after the first (humrep program --timing sec)")
+    durations = np.array([m.speed for m in timed], dtype=float)
+    if indices is None:
+        w = _weights(model)
+        d = np.linalg.norm((q[:, None, :] - desired.q[None, :, :]) * w, axis=2)
+        indices = np.argmin(d, axis=1)
+    indices = np.asarray(indices, dtype=np.intp)
+    if len(indices) != len(q) or np.any(np.diff(indices) <= 0):
+        raise HumrepError(f"program {program.name}: its {len(q)} waypoints do not match "
+                          "increasing frames of the mapped trajectory (wrong mapping or "
+                          "program.json?)")
+    cnt = next((m.cnt for m in timed if m.cnt is not None), 100)
+    s = settings or ProgramSettings(cnt=cnt, move=timed[0].kind)
+    T_R_H = fk(model, desired.q, desired.T_EE_H)
+    sub = SubsampleResult(indices=indices, method="nonuniform", keep_fraction=len(indices)
+                          / len(desired.q), errors=SubsampleErrors(
+                              shape=np.zeros((len(desired.q), 3)),
+                              path=np.zeros((len(desired.q), 3)), indices=indices))
+    mp = time_program(desired.times, desired.q, T_R_H, indices, desired.T_EE_H,
+                      desired.humerus_length, name or program.name, sub, s, model,
+                      requested=durations, q_points=q)
+    return dataclasses.replace(mp, durations_s=durations)
+
+
+# -- metrics and the loop ----------------------------------------------------------------------
+def score(metrics: dict) -> float:
+    """The worst ratio of an error to its goal (<= 1: every goal met): nMAE per variable over
+    the study's goal, the duration error over 1 %, each peak load error over 10 %."""
+    from humrep_lab.verify.metrics import GOAL_OF, GOALS_PERCENT
+
+    r = [v / GOALS_PERCENT[GOAL_OF[k]] for k, v in metrics["nmae_percent"].items()]
+    r.append(abs(metrics["duration_error_percent"]) / DURATION_GOAL_PERCENT)
+    r += [abs(v["error_at_peak_percent"]) / LOAD_GOAL_PERCENT
+          for v in metrics["loads"].values()]
+    return float(max(r))
+
+
+def goals_met(metrics: dict) -> bool:
+    """Every kinematic goal, the duration within 1 % and the peak loads within 10 %."""
+    return bool(metrics["kinematic_goals_met"]
+                and abs(metrics["duration_error_percent"]) <= DURATION_GOAL_PERCENT
+                and all(abs(v["error_at_peak_percent"]) <= LOAD_GOAL_PERCENT
+                        for v in metrics["loads"].values()))
+
+
+def run_metrics(trial, mapping_T_R_MC: Array, desired: Desired, mp: MotionProgram,
+                run_t: Array, run_q: Array, m: Measurement) -> dict:
+    """The study's metrics of one run: nMAE (magnitude of the difference, %) per variable from
+    the strict verification, its tempo error, the replay duration error (%) from the pass
+    times, and the interface loads (nMAE, error at peak, error of the peak, %)."""
+    from humrep_lab.verify.verification import AchievedJoints, verify
+    from humrep_lab.verify.verify_kinetics import verification_loads
+
+    res = verify(trial, AchievedJoints(run_t, run_q, mapping_T_R_MC, desired.T_EE_H))
+    _, d_loads, a_loads, errs = verification_loads(res, desired.humerus_length)
+    loads = {}
+    for name in ("axial_force", "bending_moment", "torsional_moment"):
+        dp = float(np.max(np.abs(d_loads.scalar(name))))
+        ap = float(np.max(np.abs(a_loads.scalar(name))))
+        loads[name] = {"nmae_percent": round(errs[name]["mae_pct"], 3),
+                       "error_at_peak_percent": round(errs[name]["error_at_peak_pct"], 3),
+                       "peak_error_percent": round((ap - dp) / dp * 100.0, 3) if dp > 0
+                       else None}
+    return {
+        "points": len(mp.q),
+        "programmed_s": round(float(mp.durations_s.sum()), 4),
+        "duration_error_percent": round((m.tempo - 1.0) * 100.0, 3),
+        "timing_error_ms": {"rms": round(float(np.sqrt(np.mean(
+            m.timing_error_s[m.reliable] ** 2))) * 1e3, 3),
+            "max": round(float(np.max(np.abs(m.timing_error_s[m.reliable]))) * 1e3, 3)},
+        "nmae_percent": {v: round(x["magnitude_of_difference"], 3)
+                         for v, x in res.nmae_percent.items()},
+        "tempo_error_percent": round(res.tempo.error_percent, 3) if res.tempo else None,
+        "kinematic_goals_met": bool(all(res.passed.values())),
+        "verification_passed": bool(res.all_passed),
+        "loads": loads,
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class Iteration:
+    """One iteration: its program, the run (times, joints) and the metrics."""
+
+    index: int
+    program: MotionProgram
+    run_t: Array
+    run_q: Array
+    metrics: dict
+
+
+def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
+           execute: Callable[[MotionProgram], tuple[Array, Array]],
+           settings: RefineSettings = RefineSettings(),
+           model: RobotModel | None = None,
+           on_iteration: Callable[[Iteration], None] | None = None) -> list[Iteration]:
+    """Iterate program → ``execute(program) -> (times, joints)`` → metrics → next program until
+    every goal is met or ``settings.iterations`` refinements were made. ``execute`` is the only
+    view of the robot (a plant, the controller's joint stream)."""
+    model = model or m20ia()
+    state = RefineState(min_segment_s=initial.settings.min_segment)
+    out: list[Iteration] = []
+    mp = initial
+    best: tuple[float, MotionProgram, Measurement] | None = None
+    s = settings
+    for k in range(settings.iterations + 1):
+        run_t, run_q = execute(mp)
+        m = measure(desired, mp, run_t, run_q, s, model)
+        metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m)
+        metrics["learned_min_segment_ms"] = round(state.min_segment_s * 1e3, 2)
+        metrics["score"] = round(score(metrics), 4)
+        it = Iteration(k, mp, run_t, run_q, metrics)
+        out.append(it)
+        if on_iteration is not None:
+            on_iteration(it)
+        if goals_met(metrics) or k == settings.iterations:
+            break
+        if best is None or metrics["score"] < best[0]:
+            best = (metrics["score"], mp, m)
+        else:     # worse than the best so far: learn again from the best, more cautiously
+            s = dataclasses.replace(s, timing_gain=0.5 * s.timing_gain,
+                                    path_gain=0.5 * s.path_gain)
+        mp = refine_step(desired, best[1], best[2], state, s, model)
+    return out
+
+
+def best_iteration(iterations: list[Iteration]) -> Iteration:
+    """The iteration with the lowest :func:`score` (the program to keep)."""
+    return min(iterations, key=lambda it: it.metrics["score"])
+
+
+__all__ = ["DURATION_GOAL_PERCENT", "LOAD_GOAL_PERCENT", "Desired", "Iteration", "Measurement",
+           "RefineSettings", "RefineState", "best_iteration", "goals_met", "measure",
+           "program_from_tp", "refine",
+           "refine_step", "run_metrics", "score"]

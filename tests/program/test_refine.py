@@ -1,0 +1,121 @@
+"""Refinement from runs: convergence on a plant whose constants the refiner is not told, a slow
+replay that fails, and ``humrep program refine``."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from humrep_lab.cli import main
+from humrep_lab.motion.io import write_trajectory
+from humrep_lab.motion.trajectory import Trajectory
+from humrep_lab.program.motion_program import build_program, to_tp
+from humrep_lab.program.refine import Desired, goals_met, measure, refine, run_metrics
+from humrep_lab.robot import fk, m20ia
+from instruments.fanuc.controller_model import ControllerSettings, simulate
+from instruments.fanuc.plant import PlantConstants, save_plant
+from tests.program.test_motion_program import T_EE_H, mapped
+
+MODEL = m20ia()
+L = 0.3
+# a plant unlike the planner (24 ms lines, 96 ms filter, full CNT overlap): slower line
+# processing, a shorter filter, 15 % of the filter length lost at every CNT point
+PLANT = PlantConstants(min_segment_s=0.030, accel_time_s=0.080, lookahead=3,
+                       cnt_overlap_scale=0.85, fine_settle_s=0.02, round_time_to_itp=True)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    t, q = mapped(500)
+    trial = Trajectory(times=t, T_lab_humerus=fk(MODEL, q, T_EE_H), activity="JJ",
+                       source="synthetic", humerus_length=L)
+    desired = Desired(times=t, q=q, T_EE_H=T_EE_H, humerus_length=L)
+    mp = build_program(t, q, T_EE_H, L, "REFINE_TEST")
+    return trial, desired, mp
+
+
+def _on(settings: ControllerSettings):
+    def execute(p):
+        run = simulate(to_tp(p)[0], settings=settings)
+        return run.times, run.q
+    return execute
+
+
+def test_pass_times_on_the_planner_match_its_command_times(setup):
+    _trial, desired, mp = setup
+    run = simulate(to_tp(mp)[0])
+    m = measure(desired, mp, run.times, run.q)
+    # the model's own schedule: waypoint k is reached when its command ends, and the filtered
+    # motion lags the command by half the filter length (CNT100 superposition)
+    ends = (run.segment_start_times + run.segment_command_s)[1:]
+    lag = run.settings.accel_time_s / 2
+    k = np.flatnonzero(m.reliable)
+    assert len(k) > 0.6 * len(m.reliable)
+    assert np.median(np.abs(m.p[k] - (np.concatenate([[0.0], ends])[k] + lag))) < 0.004
+
+
+def test_refinement_converges_on_a_plant_it_is_not_told(setup):
+    trial, desired, mp = setup
+    its = refine(trial, np.eye(4), desired, mp, _on(PLANT.controller_settings()))
+    first, last = its[0].metrics, its[-1].metrics
+    assert first["duration_error_percent"] > 5.0            # the plant falls behind at first
+    assert not goals_met(first)
+    assert len(its) <= 4                                    # initial + at most 3 refinements
+    assert abs(last["duration_error_percent"]) <= 1.0
+    assert last["nmae_percent"]["position"] < 5.0
+    assert last["nmae_percent"]["linear_velocity"] < 10.0
+    assert last["score"] < first["score"]
+
+
+def test_an_eight_percent_slow_replay_fails(setup):
+    trial, desired, mp = setup
+    run = simulate(to_tp(mp)[0])
+    m = measure(desired, mp, run.times * 1.08, run.q)
+    metrics = run_metrics(trial, np.eye(4), desired, mp, run.times * 1.08, run.q, m)
+    assert metrics["duration_error_percent"] == pytest.approx(
+        (1.08 * (1 + measure(desired, mp, run.times, run.q).tempo - 1) - 1) * 100, abs=0.5)
+    assert metrics["tempo_error_percent"] > 6.0
+    assert not metrics["verification_passed"] and not goals_met(metrics)
+
+
+def test_cli_refine_on_a_plant_and_from_a_run(setup, tmp_path, capsys):
+    trial, desired, _mp = setup
+    t, q = desired.times, desired.q
+    write_trajectory(trial, tmp_path / "trial_JJ.parquet")
+    pd.DataFrame({"t": t, **{f"q{k + 1}": q[:, k] for k in range(6)}}).to_parquet(
+        tmp_path / "trial.joints.parquet", index=False)
+    (tmp_path / "trial.mapping.json").write_text(json.dumps({
+        "T_EE_H": T_EE_H.tolist(), "humerus_length_m": L,
+        "placement": {"T_R_MC": np.eye(4).tolist()}}))
+    assert main(["program", str(tmp_path), "--out", str(tmp_path / "prog"),
+                 "--name", "REFINE_TEST"]) == 0
+    capsys.readouterr()
+    save_plant(PLANT, tmp_path / "plant.toml")
+    common = ["program", "refine", "--desired", str(tmp_path / "trial_JJ.parquet"),
+              "--mapping", str(tmp_path / "trial.mapping.json"),
+              "--program", str(tmp_path / "prog" / "REFINE_TEST.LS")]
+    code = main([*common, "--plant", str(tmp_path / "plant.toml"), "--iterations", "2",
+                 "--out", str(tmp_path / "ref"), "--json"])
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code in (0, 1) and 1 <= len(line["iterations"]) <= 3
+    it0 = line["iterations"][0]
+    assert set(it0["nmae_percent"]) == {"position", "orientation", "linear_velocity",
+                                        "angular_velocity", "linear_acceleration",
+                                        "angular_acceleration"}
+    assert set(it0["loads"]) == {"axial_force", "bending_moment", "torsional_moment"}
+    for k in range(len(line["iterations"])):
+        d = tmp_path / "ref" / f"iter_{k:02d}"
+        assert (d / "REFINE_TEST.LS").is_file() and (d / "run.parquet").is_file()
+        assert (d / "metrics.json").is_file()
+    assert (tmp_path / "ref" / "refine.json").is_file()
+    # one step from a recorded run: its metrics, and the next program (not yet run)
+    run0 = tmp_path / "ref" / "iter_00" / "run.parquet"
+    main([*common, "--achieved", str(run0), "--out", str(tmp_path / "one"), "--json"])
+    one = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert one["iterations"][0]["duration_error_percent"] == pytest.approx(
+        it0["duration_error_percent"], abs=1e-6)
+    assert (tmp_path / "one" / "iter_01" / "REFINE_TEST.LS").is_file()
+    assert main([*common, "--out", str(tmp_path / "x")]) == 2       # neither run nor plant
