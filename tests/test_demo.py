@@ -19,6 +19,18 @@ def test_demo_runs_the_chain_and_writes_every_stage(tmp_path, capsys):
         "position", "orientation", "linear_velocity", "angular_velocity",
         "linear_acceleration", "angular_acceleration"}
     assert summary["kinetics"]["axial_force"]["desired_peak"] > 1.8 * 9.81   # > the arm's weight
+    # one plant, not the planner's constants; at most 3 refinements, each with its metrics
+    its = summary["refinement"]["iterations"]
+    assert 1 <= len(its) <= 4 and summary["plant"]["seed"] is not None
+    assert summary["plant"]["min_segment_s"] != 0.024 or summary["plant"]["accel_time_s"] != 0.096
+    assert all(set(it["nmae_percent"]) == set(summary["verification"]["nmae_percent"])
+               for it in its)
+    assert "PREDICTED" in summary["predicted_vs_measured"]
+    # the summary's verdict is the verification's, with the reasons when it fails
+    v = summary["verification"]
+    assert summary["goals_met"] == (not summary["goals_failed"])
+    assert all(var in summary["goals_failed"] for var, ok in v["pass"].items() if not ok)
+    assert v["clock"] in ("offset_only", "drift_fit") and v["calibration_error"] is not None
     for name in ("cmu_14_14_JJ.mapping.json", "CMU14_14_JJ.LS", "CMU14_14_JJ_INIT.LS",
                  "verification/verification.json", "verification/kinetics.json",
                  "report/index.html"):

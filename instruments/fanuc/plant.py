@@ -34,17 +34,19 @@ from instruments.fanuc.controller_model import ControllerSettings
 
 PLANT_RANGES: dict[str, tuple[float, float]] = {
     "min_segment_s": (0.012, 0.040),
-    "accel_time_s": (0.064, 0.160),
+    "accel_time_s": (0.064, 0.128),
     "lookahead": (2, 8),
     "cnt_overlap_scale": (0.8, 1.0),
     "fine_settle_s": (0.008, 0.048),
 }
 """Plausible range (inclusive) of each drawn constant. Line processing time 12–40 ms around the
-unverified "≈24 ms between points" (Aliaj 2020 §2.6; 1.5–5 ITP periods); acceleration filter
-64–160 ms at ACC100 (8–20 ITP periods; FANUC's are not public, joint accelerations of a 20 kg
-robot of 2–6 v_max/s); look-ahead 2–8 motion lines (FANUC reads ahead, no public depth); CNT
-overlap 80–100 % of the filter length (below 100 % every CNT point adds the rest of the filter
-length as a gap: the robot slows at each point); FINE settle 1–6 ITP periods.
+unverified "≈24 ms between points" (Aliaj 2020 §2.6; 1.5–5 ITP periods). Acceleration filter
+64–128 ms at ACC100 (8–16 ITP periods; FANUC's are not public): the model's default joint
+acceleration limit is v_max / τ, so τ also bounds the joint accelerations;
+beyond 128 ms the jumping jacks the study replayed within its goals on this robot would exceed
+it, so such a plant is not plausible. Look-ahead 2–8 motion lines (FANUC reads ahead, no public
+depth). CNT overlap 80–100 % of the filter length (below 100 % every CNT point adds the rest of
+the filter length as a gap: the robot slows at each point). FINE settle 1–6 ITP periods.
 ``round_time_to_itp`` is drawn True or False (the vendor rounding claim is unverified)."""
 
 _INT_FIELDS = ("lookahead",)
