@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -84,7 +85,17 @@ def _program(args: argparse.Namespace) -> int:
                                min_segment_s=None if args.min_segment_ms is None
                                else args.min_segment_ms / 1000.0)
     prog_name = args.name or program_name(name)
-    mp = build_program(times, q, T_EE_H, length, prog_name, settings)
+    choice = None
+    if args.waypoints == "auto" and not args.uniform and args.timing == "sec":
+        from humrep_lab.program.choose import choose_waypoints
+
+        mp, choice = choose_waypoints(times, q, T_EE_H, length, prog_name, settings)
+        settings = mp.settings
+    else:
+        if args.waypoints == "uniform":
+            settings = dataclasses.replace(settings, uniform=True)
+        mp = build_program(times, q, T_EE_H, length, prog_name, settings)
+        settings = mp.settings
     main, init = to_tp(mp)
     check = validate(main, init=init)
     out = Path(args.out)
@@ -104,6 +115,7 @@ def _program(args: argparse.Namespace) -> int:
                        "mean": round(float(mp.durations_s.mean()) * 1e3, 3)},
         "itp_timing_error_ms": round(mp.timing_error_s * 1e3, 3),
         "subsampling_errors": {k: round(v, 4) for k, v in mp.subsample.errors.summary().items()},
+        "waypoint_choice": choice,
         "indices": mp.indices.tolist(),
         "durations_s": [round(float(d), 6) for d in mp.durations_s],
         "T_EE_H": mp.T_EE_H.tolist(), "humerus_length_m": length,
@@ -119,9 +131,10 @@ def _program(args: argparse.Namespace) -> int:
         for p in check.errors:
             print(f"  {p}", file=sys.stderr)
         return 1
-    print(json.dumps({k: summary[k] for k in ("name", "files", "valid", "points_kept",
-                                              "programmed_duration_s", "segment_ms",
-                                              "subsampling_errors")}))
+    line = {k: summary[k] for k in ("name", "files", "valid", "points_kept",
+                                    "programmed_duration_s", "segment_ms", "subsampling_errors")}
+    line["waypoints"] = choice["reason"] if choice else mp.subsample.method
+    print(json.dumps(line))
     return 0
 
 
@@ -269,6 +282,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=".", metavar="DIR")
     p.add_argument("--keep", type=float, default=0.2, help="fraction of frames kept")
     p.add_argument("--uniform", action="store_true", help="uniform instead of non-uniform")
+    p.add_argument("--waypoints", choices=("auto", "nonuniform", "uniform"), default="auto",
+                   help="auto (default, sec timing): build uniform, non-uniform and non-uniform "
+                        "with the minimum segment, predict each replay on the planner's "
+                        "controller model, keep the best on the study's metrics")
     p.add_argument("--cnt", type=int, default=100)
     p.add_argument("--timing", choices=("sec", "speed"), default="sec")
     p.add_argument("--move", choices=("J", "L"), default="J")

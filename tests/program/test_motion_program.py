@@ -251,7 +251,7 @@ def test_speed_timing_in_mm_per_second_like_the_linear_writer():
 def test_program_check_names_the_lines_the_model_predicts_to_fall_behind(capsys, mapping_dir,
                                                                          tmp_path):
     code, _, _ = run(capsys, "program", mapping_dir, "--out", tmp_path, "--name", "DENSE",
-                     "--min-segment-ms", "0")
+                     "--min-segment-ms", "0", "--waypoints", "nonuniform")
     assert code == 0
     code, out, _ = run(capsys, "program", "check", tmp_path / "DENSE.LS")
     doc = json.loads(out)
@@ -270,3 +270,21 @@ def test_program_check_names_the_lines_the_model_predicts_to_fall_behind(capsys,
     code, out, _ = run(capsys, "program", "check", tmp_path / "SPACED.LS")
     spaced_doc = json.loads(out)
     assert not [w for w in spaced_doc["warnings"] if "line processing" in w]
+
+
+def test_waypoints_are_chosen_by_predicted_replay(capsys, mapping_dir, tmp_path):
+    from humrep_lab.program.choose import CANDIDATES, choose_waypoints, predicted_score
+
+    t, q = mapped()
+    mp, choice = choose_waypoints(t, q, T_EE_H, 0.3, "CHOSEN")
+    table = choice["candidates"]
+    assert set(table) <= set(CANDIDATES) and len(table) >= 2
+    assert table[choice["chosen"]]["score"] == min(v["score"] for v in table.values())
+    assert choice["chosen"] in choice["reason"]
+    # the record is the chosen program's own prediction (recomputed independently)
+    again = predicted_score(t, q, mp, MODEL)
+    assert again["score"] == table[choice["chosen"]]["score"]
+    code, out, _ = run(capsys, "program", mapping_dir, "--out", tmp_path, "--name", "AUTO")
+    assert code == 0 and json.loads(out)["waypoints"].startswith(choice["chosen"])
+    doc = json.loads((tmp_path / "AUTO.program.json").read_text())
+    assert doc["waypoint_choice"]["chosen"] == choice["chosen"]

@@ -1,0 +1,87 @@
+"""Refinement from runs on plants the refiner is not told: the four real trials x several plants.
+
+Run: ``.venv/bin/python benchmarks/bench_refine.py [SEEDS]`` (default seeds 1,2,3). For each real
+trial (as in ``bench_mapping.py``, then Gaussian-smoothed as the study prepared it) the best of
+the 36 virtual tool frames is programmed with the defaults, executed on a plant
+(``instruments.fanuc.plant.random_plant(seed)``: controller-model constants drawn from their
+plausible range) and refined at most 3 times (``humrep_lab.program.refine``). One JSON line per trial x plant: per iteration the nMAE (%,
+magnitude of the difference) of every variable, the duration error (%), the loads' error at
+peak (%), and whether every goal was met (pose 5 %, velocity 10 %, acceleration 15 %, duration
+1 %, loads at peak 10 %) and in which iteration. Predictions on simulated plants, not
+measurements.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, os.path.dirname(__file__))
+
+import bench_mapping
+from _common import emit
+
+from humrep_lab.mapping.sweep import map_toolframes
+from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
+from humrep_lab.motion.activities import parse_activity
+from humrep_lab.motion.smoothing import smooth_gaussian
+from humrep_lab.program.motion_program import build_program, to_tp
+from humrep_lab.program.refine import Desired, RefineSettings, best_iteration, goals_met, refine
+from instruments.fanuc.controller_model import simulate
+from instruments.fanuc.plant import random_plant
+
+ACTIVITY = {"cmu_14_14_jumpingjacks": "JJ", "cmu_09_06_run": "JO", "hdm05_jog_c3d": "JO",
+            "pyomeca_boxlift": "JL"}
+
+
+def _path(p: Path) -> Path:
+    """The shared real data, also when run from a worktree beside ``shared/``."""
+    if p.exists():
+        return p
+    return Path("/work/shared/realdata") / p.relative_to(bench_mapping.REALDATA)
+
+
+def main() -> None:
+    seeds = [int(s) for s in (sys.argv[1] if len(sys.argv) > 1 else "1,2,3").split(",")]
+    for name, (path, seconds, overground) in bench_mapping.TRIALS.items():
+        traj = bench_mapping.load(_path(path), seconds, overground)
+        # the study's preparation: Gaussian smoothing 15/10/7 before mapping
+        traj = smooth_gaussian(traj.replace(activity=parse_activity(ACTIVITY[name]).value))
+        length = traj.humerus_length_or_default
+        vt = virtual_toolframes(Fixture(humerus_length=length))
+        r = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels).chosen
+        desired = Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
+        for seed in seeds:
+            plant = random_plant(seed).controller_settings()
+
+            def execute(p, plant=plant):
+                run = simulate(to_tp(p)[0], settings=plant)
+                return run.times, run.q
+
+            t0 = time.perf_counter()
+            mp = build_program(r.times, r.q, r.T_EE_H, length, "BENCH")
+            its = refine(traj, r.T_R_MC, desired, mp, execute, RefineSettings(iterations=3))
+            seconds_ = time.perf_counter() - t0
+            met = [it.index for it in its if goals_met(it.metrics)]
+            best = best_iteration(its)
+            emit(f"refine/{name}/plant{seed}", len(traj), seconds_,
+                 plant=random_plant(seed).as_dict(),
+                 goals_met_at_iteration=met[0] if met else None,
+                 kinematic_goals_met_at_iteration=next(
+                     (it.index for it in its if it.metrics["kinematic_goals_met"]
+                      and abs(it.metrics["duration_error_percent"]) <= 1.0), None),
+                 best_iteration=best.index,
+                 iterations=[{"points": it.metrics["points"],
+                              "duration_error_percent": it.metrics["duration_error_percent"],
+                              "nmae_percent": it.metrics["nmae_percent"],
+                              "loads_error_at_peak_percent": {
+                                  k: v["error_at_peak_percent"]
+                                  for k, v in it.metrics["loads"].items()}}
+                             for it in its])
+
+
+if __name__ == "__main__":
+    main()
