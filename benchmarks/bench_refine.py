@@ -6,9 +6,9 @@ the 36 virtual tool frames is programmed with the defaults, executed on a plant
 (``instruments.fanuc.plant.random_plant(seed)``: controller-model constants drawn from their
 plausible range) and refined at most 3 times (``humrep_lab.program.refine``). One JSON line
 per trial x plant: per iteration the nMAE (%, magnitude of the difference) of every variable,
-the duration error (%), the loads' error at peak (%), and whether every goal was met (pose 5 %, velocity 10 %, acceleration 15 %, duration
-1 %, loads at peak 10 %) and in which iteration. Predictions on simulated plants, not
-measurements.
+the duration error (%), the loads' error at peak (%), and whether every goal was met (pose 5 %,
+velocity 10 %, acceleration 15 %, duration 1 %, loads at peak 10 %) and in which iteration.
+Predictions on simulated plants, not measurements.
 """
 
 from __future__ import annotations
