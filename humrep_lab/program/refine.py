@@ -47,15 +47,12 @@ from humrep_lab.program.motion_program import (
 from humrep_lab.robot.kinematics import fk
 from humrep_lab.robot.limits import velocity_utilisation
 from humrep_lab.robot.model import RobotModel, m20ia
+from humrep_lab.verify.metrics import LOAD_GOAL_PERCENT
 
 Array = NDArray[np.float64]
 
-LOAD_GOAL_PERCENT = 10.0
-"""Interface loads at their peak within 10 %: the paper's normalised error-at-peak (|desired −
-achieved| at the desired peak, % of the span) of every load (the issue's goal; the study
-reported it without a goal). The error of the achieved maximum itself (``peak_error_percent``)
-is reported too; it follows single spikes and is not a goal."""
 DURATION_GOAL_PERCENT = 1.0
+"""The replay's duration within 1 % of the recording's (the issue's goal)."""
 
 
 @dataclass(frozen=True)
@@ -345,14 +342,14 @@ def program_from_tp(program, desired: Desired, name: str | None = None,
 
 # -- metrics and the loop ----------------------------------------------------------------------
 def score(metrics: dict) -> float:
-    """The worst ratio of an error to its goal (<= 1: every goal met): nMAE per variable over
-    the study's goal, the duration error over 1 %, each peak load error over 10 %."""
+    """The worst ratio of a kinematic error to its goal (<= 1: those goals met): nMAE per
+    variable over the study's goal, the duration error over 1 %. The loads' error at peak is
+    not in it (it follows single frames and would choose by noise); :func:`goals_met` checks
+    it."""
     from humrep_lab.verify.metrics import GOAL_OF, GOALS_PERCENT
 
     r = [v / GOALS_PERCENT[GOAL_OF[k]] for k, v in metrics["nmae_percent"].items()]
     r.append(abs(metrics["duration_error_percent"]) / DURATION_GOAL_PERCENT)
-    r += [abs(v["error_at_peak_percent"]) / LOAD_GOAL_PERCENT
-          for v in metrics["loads"].values()]
     return float(max(r))
 
 

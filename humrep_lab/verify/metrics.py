@@ -35,6 +35,9 @@ MagnitudeSpan = Literal["range", "max"]
 PassMetric = Literal["magnitude_of_difference", "difference_of_magnitudes", "all"]
 
 GOALS_PERCENT: dict[str, float] = {"pose": 5.0, "velocity": 10.0, "acceleration": 15.0}
+LOAD_GOAL_PERCENT: float = 10.0
+"""Interface loads: normalised MAE and error at peak each within 10 % (our goal; the study
+reported the loads' errors without one)."""
 GOAL_OF: dict[str, str] = {
     "position": "pose", "orientation": "pose",
     "linear_velocity": "velocity", "angular_velocity": "velocity",

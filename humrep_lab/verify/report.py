@@ -46,6 +46,7 @@ from humrep_lab import __version__
 from humrep_lab.errors import InputFormatError
 from humrep_lab.fileio import atomic_path, atomic_write, json_safe, write_json
 from humrep_lab.motion.activities import Activity, parse_activity
+from humrep_lab.verify.metrics import LOAD_GOAL_PERCENT
 
 VARIABLES: tuple[str, ...] = (
     "position", "orientation",
@@ -180,6 +181,19 @@ def _activity(data: Mapping[str, Any], directory: Path, path: Path) -> str:
     return Activity.GENERIC.value
 
 
+def _trial_name(data: Mapping[str, Any]) -> str:
+    """The desired trial's file name without its format suffixes ("" if not recorded): the
+    report's title names the trial, not the folder it was written to."""
+    desired = str(data.get("desired") or "")
+    if not desired or desired == "desired":
+        return ""
+    name = Path(desired).name
+    for suffix in (".smoothFrames.txt", "._V3D.c3d.txt", ".parquet", ".csv", ".amc", ".c3d"):
+        if name.endswith(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
 def _read_parquet(path: Path) -> pd.DataFrame:
     try:
         df = pd.read_parquet(path)
@@ -301,7 +315,7 @@ def load_trial(directory: str | Path, name: str | None = None) -> TrialData:
     if kinetics is None and kin_info is None:
         notes.append("no kinetics")
     return TrialData(
-        directory=directory, name=name or directory.name,
+        directory=directory, name=name or _trial_name(data) or directory.name,
         activity=_activity(data, directory, path), verification=data, nmae=nmae,
         goals=goals, passed=passed, spans=spans, window=window, signals=signals,
         kinetics=kinetics, kinetics_info=kin_info, kinetics_errors=kin_errors, notes=notes)
@@ -633,11 +647,13 @@ def _kinetics_table_html(trial: TrialData) -> str:
         if q in trial.kinetics_errors:
             e = trial.kinetics_errors[q]
             rows.append(f"<tr><td class=\"name\">{_title(q)}</td>"
-                        f"<td>{_fmt(e['nmae_percent'])}</td>"
-                        f"<td>{_fmt(e['error_at_peak_percent'])}</td>"
+                        f"{_nmae_cell(e['nmae_percent'], LOAD_GOAL_PERCENT)}"
+                        f"{_nmae_cell(e['error_at_peak_percent'], LOAD_GOAL_PERCENT)}"
                         f"<td>{_fmt(e['span'], 3)}</td>"
                         f"<td class=\"name\">{html.escape(KINETIC_UNITS[q])}</td></tr>")
-    return ("<table><tr><th class=\"name\">load</th><th>nMAE (%)</th><th>error at peak (%)</th>"
+    return (f"<p>Goal for the loads: nMAE and error at peak each within {LOAD_GOAL_PERCENT:g} %."
+            "</p>\n<table><tr><th class=\"name\">load</th><th>nMAE (%)</th>"
+            "<th>error at peak (%)</th>"
             "<th>span</th><th class=\"name\">unit</th></tr>\n" + "\n".join(rows)
             + "</table>\n")
 
@@ -651,7 +667,7 @@ def trial_report(verification_dir: str | Path, out_dir: str | Path | None = None
     magnitude, plus the difference), ``kinetics.png`` when ``kinetics.parquet`` exists, copies
     of ``verification.json``/``kinetics.json``, ``summary.json`` (the input numbers plus spans)
     and a self-contained ``index.html``. ``name`` is the trial's name in titles (default: the
-    folder name).
+    desired trial's file name from ``verification.json``, else the folder name).
     """
     trial = load_trial(verification_dir, name=name)
     out = Path(out_dir) if out_dir is not None else trial.directory / "report"

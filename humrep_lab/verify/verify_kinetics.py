@@ -24,6 +24,7 @@ from humrep_lab.verify.kinetics import (
     interface_loads,
     kinetic_errors,
 )
+from humrep_lab.verify.metrics import LOAD_GOAL_PERCENT
 from humrep_lab.verify.verification import VerificationResult
 
 COLUMNS = {"axial_force": "axial_force_N", "bending_moment": "bending_moment_Nm",
@@ -66,6 +67,10 @@ def write_kinetics(result: VerificationResult, humerus_length: float, out_dir: s
                           "error_at_peak_percent": e["error_at_peak_pct"],
                           "span": e["span"], **{k: v for k, v in e.items()}}
                    for name, e in errors.items()},
+        "goals_percent": {"nmae": LOAD_GOAL_PERCENT, "error_at_peak": LOAD_GOAL_PERCENT},
+        "pass": {name: bool(abs(e["mae_pct"]) <= LOAD_GOAL_PERCENT
+                            and abs(e["error_at_peak_pct"]) <= LOAD_GOAL_PERCENT)
+                 for name, e in errors.items() if name in COLUMNS},
         "humrep_lab_version": __version__,
     }
     write_json(out / "kinetics.json", doc)
