@@ -147,6 +147,8 @@ def _check(path: Path) -> int:
     report = validate(program, init=init)
     behind, predicted = [], None
     if report.ok:
+        from humrep_lab.program.predict import falling_behind
+
         behind, predicted = falling_behind(program, init)
     print(json.dumps({"file": str(path), "valid": report.ok,
                       "init": str(init_path) if init is not None else None,
@@ -154,46 +156,6 @@ def _check(path: Path) -> int:
                       "warnings": [str(p) for p in report.warnings] + behind,
                       "predicted": predicted}))
     return 0 if report.ok else 1
-
-
-def falling_behind(program, init=None) -> tuple[list[str], dict | None]:
-    """Warnings (``FILE line N: ...``) for the motion lines where the planner's controller
-    model predicts the robot falls behind the program (line processing, speed or acceleration
-    limits stretch the segment), and the predicted durations; nothing for programs the model
-    does not cover."""
-    from instruments.fanuc.controller_model import ControllerModelError, simulate
-    from instruments.fanuc.tp import JointPosition
-
-    start = None
-    if init is not None and init.positions:
-        first = init.positions[min(init.positions)]
-        if isinstance(first, JointPosition):
-            from humrep_lab.robot.conventions import fanuc_to_urdf
-
-            start = fanuc_to_urdf(np.radians(first.joints_deg))
-    try:
-        run = simulate(program, start_joints_urdf=start)
-    except ControllerModelError as exc:
-        return [f"controller model: not predicted ({exc})"], None
-    tags = {"min_segment": "line processing time", "acceleration": "acceleration limit",
-            "joint_velocity": "joint speed limit",
-            "joint_velocity_samples": "joint speed limit"}
-    late = [k for k, lim in enumerate(run.segment_limited_by) if set(lim) & set(tags)]
-    out = []
-    for k in late[:40]:
-        why = sorted({tags[t] for t in run.segment_limited_by[k] if t in tags})
-        out.append(f"line {run.lines[k]}: the controller model predicts "
-                   f"{run.segment_achieved_s[k] * 1e3:.1f} ms for "
-                   f"{run.segment_programmed_s[k] * 1e3:.1f} ms programmed ({', '.join(why)})")
-    if len(late) > 40:
-        out.append(f"... and {len(late) - 40} more lines predicted to fall behind")
-    if len(late):
-        out.append(f"predicted replay {run.achieved_duration_s:.3f} s for "
-                   f"{run.programmed_duration_s:.3f} s programmed (x{run.slowdown:.3f}; "
-                   "planner model, assumed constants)")
-    return out, {"programmed_s": round(run.programmed_duration_s, 4),
-                 "achieved_s": round(run.achieved_duration_s, 4),
-                 "lines_behind": [int(run.lines[k]) for k in late]}
 
 
 def _simulate(args: argparse.Namespace) -> int:
