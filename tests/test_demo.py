@@ -33,7 +33,8 @@ def test_demo_runs_the_chain_and_writes_every_stage(tmp_path, capsys):
     assert v["clock"] in ("offset_only", "drift_fit") and v["calibration_error"] is not None
     page = (out / "report" / "index.html").read_text()
     assert "<title>Verification of cmu_14_14_JJ</title>" in page   # titled by the trial
-    assert "Goal for the loads" in page
+    assert "Goal for the loads" in page and "Tempo error" in page
+    assert (out / "report" / "humerothoracic_angles.png").is_file()
     kin = json.loads((out / "verification" / "kinetics.json").read_text())
     assert set(kin["pass"]) == {"axial_force", "bending_moment", "torsional_moment"}
     for name in ("cmu_14_14_JJ.mapping.json", "CMU14_14_JJ.LS", "CMU14_14_JJ_INIT.LS",

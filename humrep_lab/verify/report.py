@@ -512,6 +512,48 @@ def _variable_figure(trial: TrialData, var: str, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def _angles_figure(trial: TrialData, path: Path) -> Path | None:
+    """ISB humerothoracic angles (plane of elevation, elevation, axial rotation) of desired and
+    achieved, relative to the initial thorax axes the verification used (top), and their
+    difference (bottom)."""
+    from humrep_lab.verify.angles import humerothoracic_angles, thorax_isb_from_axes
+
+    df = trial.signals
+    A = trial.verification.get("R_axes_lab")
+    cols = [f"hum_r{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]
+    if df is None or A is None or trial.verification.get("axes") != "thorax" or not all(
+            f"{src}_{c}" in df for src in ("desired", "achieved") for c in cols):
+        return None
+    T = thorax_isb_from_axes(np.asarray(A, dtype=float))
+    t = df["t"].to_numpy(dtype=float)
+    ang = {src: np.degrees(humerothoracic_angles(
+        T, df[[f"{src}_{c}" for c in cols]].to_numpy(dtype=float).reshape(-1, 3, 3)))
+        for src in ("desired", "achieved")}
+    plt = _pyplot()
+    fig, axs = plt.subplots(2, 3, figsize=(13, 5.5), sharex=True)
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.09, top=0.86, wspace=0.28, hspace=0.1)
+    for k, label in enumerate(("plane of elevation", "elevation", "axial rotation")):
+        top, bottom = axs[0, k], axs[1, k]
+        for ax in (top, bottom):
+            _shade_outside(ax, t, trial.window)
+            _few_ticks(ax)
+            ax.grid(True, alpha=0.3)
+        top.plot(t, ang["desired"][:, k], color="k", lw=1.4, label="desired")
+        top.plot(t, ang["achieved"][:, k], color="tab:orange", lw=1.1, ls="--", label="achieved")
+        diff = ang["achieved"][:, k] - ang["desired"][:, k]
+        bottom.plot(t, diff, color="tab:red", lw=1)
+        bottom.axhline(0, color="k", lw=0.6)
+        top.set_title(f"{label}  mean |Δ| {_fmt(float(np.mean(np.abs(diff))))} deg", fontsize=10)
+        top.set_ylabel(f"{label} (deg)")
+        bottom.set_ylabel("achieved − desired (deg)")
+        bottom.set_xlabel("time (s)")
+    axs[0, 0].legend(loc="best", fontsize=8)
+    fig.suptitle(f"{trial.name} ({trial.activity}): ISB humerothoracic angles (Y-X-Y) relative "
+                 "to the initial thorax; plane and axial rotation are ill-defined near 0 "
+                 "elevation", fontsize=11)
+    return _save(fig, path)
+
+
 def _kinetics_figure(trial: TrialData, path: Path) -> Path | None:
     """Desired vs achieved axial force, bending and torsional moment (top) and difference."""
     df = trial.kinetics
@@ -609,6 +651,24 @@ def _alignment_html(alignment: Any) -> str:
             "</th></tr>\n" + "\n".join(rows) + "</table>\n")
 
 
+def _tempo_html(tempo: Any, calibration: Any) -> str:
+    """The tempo error (fitted rate, not absorbed) and, with trusted frames, the calibration
+    error a spatial fit would have absorbed."""
+    out = ""
+    if isinstance(tempo, dict) and isinstance(tempo.get("error_percent"), int | float):
+        ok = bool(tempo.get("pass"))
+        out += (f"<p>Tempo error {_fmt(tempo['error_percent'], 3)} % (goal ±"
+                f"{_fmt(tempo.get('goal_percent'), 1)} %): <span class=\"{'ok' if ok else 'bad'}"
+                f"\">{'PASS' if ok else 'FAIL'}</span>; compared with clock "
+                f"{html.escape(str(tempo.get('clock')))} (rate used "
+                f"{_fmt(tempo.get('used_rate'), 5)}).</p>\n")
+    if isinstance(calibration, dict) and isinstance(calibration.get("yaw_deg"), int | float):
+        out += (f"<p>Frames trusted (no spatial fit); calibration error a fit would absorb: yaw "
+                f"{_fmt(calibration['yaw_deg'], 3)} deg, translation "
+                f"{_fmt(calibration.get('translation_mm_norm'), 2)} mm.</p>\n")
+    return out
+
+
 def _nmae_table_html(trial: TrialData) -> str:
     head = "".join(f"<th>{html.escape(_LABELS[c])}</th>" for c in COMPONENTS)
     rows = []
@@ -682,6 +742,10 @@ def trial_report(verification_dir: str | Path, out_dir: str | Path | None = None
         if p is not None:
             figures.append((p, f"{_title(var)}: desired vs achieved per thorax axis and "
                                "magnitude; bottom row achieved − desired"))
+    ap = _angles_figure(trial, out / "humerothoracic_angles.png")
+    if ap is not None:
+        figures.append((ap, "ISB humerothoracic angles: plane of elevation, elevation, axial "
+                            "rotation (desired vs achieved), beside the rotation vectors"))
     kp = _kinetics_figure(trial, out / "kinetics.png")
     if kp is not None:
         figures.append((kp, "kinetics: axial force, bending and torsional moment"))
@@ -712,6 +776,7 @@ def trial_report(verification_dir: str | Path, out_dir: str | Path | None = None
     body.append("<h2>Kinematic error (normalised MAE)</h2>\n" + _nmae_table_html(trial))
     body.append("<h2>Normaliser: span of the desired motion</h2>\n" + _span_table_html(trial))
     body.append("<h2>Temporal and spatial alignment</h2>\n" + _alignment_html(v.get("alignment")))
+    body.append(_tempo_html(v.get("tempo"), v.get("calibration_error")))
     body.append("<h2>Kinetics</h2>\n" + _kinetics_table_html(trial))
     body.append("<h2>Trends</h2>\n")
     body += [_figure_html(p, cap) for p, cap in figures] or [
