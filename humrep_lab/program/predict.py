@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from humrep_lab.errors import HumrepError
 from humrep_lab.robot.conventions import fanuc_to_urdf
 from instruments.fanuc.controller_model import ControllerModelError, simulate
 from instruments.fanuc.tp import JointPosition, TPProgram
@@ -23,7 +24,7 @@ def falling_behind(program: TPProgram, init: TPProgram | None = None
             start = fanuc_to_urdf(np.radians(first.joints_deg))
     try:
         run = simulate(program, start_joints_urdf=start)
-    except ControllerModelError as exc:
+    except (ControllerModelError, HumrepError) as exc:
         return [f"controller model: not predicted ({exc})"], None
     tags = {"min_segment": "line processing time", "acceleration": "acceleration limit",
             "joint_velocity": "joint speed limit",
