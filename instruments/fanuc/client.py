@@ -92,8 +92,8 @@ class _Link:
             left = deadline - time.monotonic()
             if left <= 0:
                 return None
-            self.sock.settimeout(left)
             try:
+                self.sock.settimeout(left)
                 data = self.sock.recv(65536)
             except TimeoutError:
                 return None
@@ -131,8 +131,9 @@ class FanucJointStream:
     """A joint stream (:class:`~instruments.fanuc.interface.JointStream`): a reader thread
     collects samples; :meth:`read` hands out what arrived, in URDF rad."""
 
-    def __init__(self, link: _Link) -> None:
+    def __init__(self, link: _Link, silence_s: float) -> None:
         self._link = link
+        self._silence_s = silence_s
         self._cond = threading.Condition()
         self._seq: list[int] = []
         self._t: list[int] = []
@@ -147,10 +148,10 @@ class FanucJointStream:
     def _run(self) -> None:
         try:
             while not self._closed:
-                m = self._link.receive(time.monotonic() + P.LINK_TIMEOUT_S)
+                m = self._link.receive(time.monotonic() + self._silence_s)
                 if m is None:
                     raise ControllerTimeoutError(f"{self._link.what}: no joint sample for "
-                                                 f"{P.LINK_TIMEOUT_S:g} s")
+                                                 f"{self._silence_s:g} s")
                 if isinstance(m, P.Joints):
                     now = time.monotonic()
                     with self._cond:
@@ -183,8 +184,10 @@ class FanucJointStream:
 
     def close(self) -> None:
         self._closed = True
-        self._link.close()
+        with contextlib.suppress(OSError):
+            self._link.sock.shutdown(socket.SHUT_RDWR)     # wakes the reader thread
         self._thread.join(timeout=5)
+        self._link.close()
         with self._cond:
             self._cond.notify_all()
 
@@ -242,7 +245,8 @@ class FanucController:
                 raise ControllerTimeoutError(f"{action}: {exc}") from None
 
     def _heartbeats(self) -> None:
-        while not self._closed.wait(P.HEARTBEAT_S):
+        s = self.settings
+        while not self._closed.wait(s.heartbeat_s):
             if not self._cmd_lock.acquire(blocking=False):
                 continue                  # a request is in flight: that is traffic enough
             try:
@@ -257,9 +261,9 @@ class FanucController:
                 except ControllerError as exc:
                     self._drop(str(exc))
                     continue
-                if time.monotonic() - link.last_rx > P.LINK_TIMEOUT_S:
+                if time.monotonic() - link.last_rx > s.link_timeout_s:
                     self._drop(f"{link.what}: no heartbeat from the controller for "
-                               f"{P.LINK_TIMEOUT_S:g} s")
+                               f"{s.link_timeout_s:g} s")
             finally:
                 self._cmd_lock.release()
 
@@ -324,7 +328,7 @@ class FanucController:
         if self._closed.is_set():
             raise ControllerError("open_joint_stream: the driver is closed")
         s = self.settings
-        stream = FanucJointStream(_Link(s.host, s.stream_port, "stream", s))
+        stream = FanucJointStream(_Link(s.host, s.stream_port, "stream", s), s.link_timeout_s)
         self._streams.append(stream)
         return stream
 

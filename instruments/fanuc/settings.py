@@ -11,6 +11,8 @@ import os
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from instruments.fanuc.protocol import HEARTBEAT_S, LINK_TIMEOUT_S
+
 
 @dataclass(frozen=True)
 class FanucSettings:
@@ -28,6 +30,8 @@ class FanucSettings:
     call_timeout_s: float = 5.0        # every HRMP request
     ftp_timeout_s: float = 10.0        # every FTP command/transfer
     abort_timeout_s: float = 2.0       # one ABORT attempt (two are made)
+    heartbeat_s: float = HEARTBEAT_S   # HRMP heartbeat period
+    link_timeout_s: float = LINK_TIMEOUT_S   # a peer silent this long is gone
 
     def with_env(self, env: dict[str, str] | None = None) -> FanucSettings:
         """These settings with ``HUMREP_FANUC_*`` environment variables applied."""

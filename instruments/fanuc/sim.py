@@ -89,6 +89,8 @@ class SimControllerSettings:
     stream_period_s: float = 0.008    # joint sample period (1/ITP; 0.012 s gives 83 Hz)
     device_capacity_bytes: int = 4_000_000
     abort_on_host_loss: bool = True
+    heartbeat_s: float = P.HEARTBEAT_S
+    link_timeout_s: float = P.LINK_TIMEOUT_S
     clock_offset_s: float = 3600.0    # ground truth: controller clock at lab time 0
     clock_drift: float = 0.0          # ground truth: relative rate error of the controller clock
     start_joints_urdf: tuple[float, ...] = HOME_URDF
@@ -102,7 +104,7 @@ class SimFaults:
     refuse_login: bool = False                 # FTP answers 530 to every login
     drop_upload_after_bytes: int | None = None  # FTP data + control dropped mid-STOR
     corrupt_readback: bool = False             # one byte in /POS of every RETR NAME.LS flipped
-    stall: bool = False                        # command/abort servers stop reading and answering
+    stall: bool = False                        # the command task stops reading and answering
     alarm_at_s: float | None = None            # program time of an injected alarm
     alarm_code: int = 11050
     alarm_text: str = "SRVO-050 Collision Detection Alarm (G:1 A:3)"
@@ -129,6 +131,7 @@ class SimController:
         self.faults = faults or SimFaults()
         self.clearance = clearance
         self.model = m20ia()
+        self.limits = self.model.limits       # the plant's position limits (alarm MOTN-017)
         self._lock = threading.RLock()
         self._programs: dict[str, _Stored] = {}
         self.selected: str | None = None      # the pendant's selection (set by tests/operator)
@@ -267,10 +270,10 @@ class SimController:
         """(program time, (code, text)) of the first alarm in ``run``; (end, (0, "")) if none."""
         t, q = run.times, run.q
         candidates: list[tuple[float, tuple[int, str]]] = [(run.achieved_duration_s, (0, ""))]
-        out = ~within_position_limits(q, self.model.limits)
+        out = ~within_position_limits(q, self.limits)
         if out.any():
             i = int(np.argmax(out))
-            lim = self.model.limits
+            lim = self.limits
             axis = int(np.argmax((q[i] < lim.lower) | (q[i] > lim.upper))) + 1
             candidates.append((float(t[i]), (ERR_LIMIT, f"MOTN-017 Limit error (G:1 A:{axis})")))
         util = run.peak_velocity_utilisation(self.model)
@@ -536,7 +539,7 @@ class _Server(threading.Thread):
 
 
 def _hello(conn: socket.socket, reader: P.FrameReader, ctrl: SimController,
-           stop: threading.Event, timeout_s: float = P.LINK_TIMEOUT_S) -> list[P.Message] | None:
+           stop: threading.Event, timeout_s: float) -> list[P.Message] | None:
     """Wait for HELLO and answer it; the messages after it, or None (connection to be closed)."""
     deadline = time.monotonic() + timeout_s
     while not stop.is_set() and time.monotonic() < deadline:
@@ -590,18 +593,18 @@ def _command_session(ctrl: SimController, stop: threading.Event, abort_only: boo
                      conn: socket.socket) -> None:
     conn.settimeout(0.02)
     reader = P.FrameReader()
-    pending = _hello(conn, reader, ctrl, stop)
+    pending = _hello(conn, reader, ctrl, stop, ctrl.settings.link_timeout_s)
     if pending is None:
         return
     last_rx = last_tx = time.monotonic()
     lost = False
     while not stop.is_set():
         now = time.monotonic()
-        if ctrl.faults.stall:            # a hung server task: reads nothing, says nothing
+        if ctrl.faults.stall and not abort_only:   # a hung command task: silent, deaf
             time.sleep(0.02)
             last_rx = time.monotonic()
             continue
-        if not abort_only and now - last_tx >= P.HEARTBEAT_S:
+        if not abort_only and now - last_tx >= ctrl.settings.heartbeat_s:
             conn.sendall(P.encode(P.Heartbeat(0, ctrl.controller_ms(ctrl.clock.now()))))
             last_tx = now
         msgs, pending = pending, []
@@ -631,7 +634,7 @@ def _command_session(ctrl: SimController, stop: threading.Event, abort_only: boo
                 reply = _answer(ctrl, m)
             conn.sendall(P.encode(reply))
             last_tx = time.monotonic()
-        if not abort_only and now - last_rx > P.LINK_TIMEOUT_S:
+        if not abort_only and now - last_rx > ctrl.settings.link_timeout_s:
             lost = True
             break
     if lost and not abort_only and ctrl.settings.abort_on_host_loss:
@@ -643,7 +646,7 @@ def _command_session(ctrl: SimController, stop: threading.Event, abort_only: boo
 def _stream_session(ctrl: SimController, stop: threading.Event, conn: socket.socket) -> None:
     conn.settimeout(0.02)
     reader = P.FrameReader()
-    if _hello(conn, reader, ctrl, stop) is None:
+    if _hello(conn, reader, ctrl, stop, ctrl.settings.link_timeout_s) is None:
         return
     conn.setblocking(False)
     period = ctrl.settings.stream_period_s
