@@ -30,7 +30,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The full parser with every stage's subcommands."""
-    from humrep_lab import demo
+    from humrep_lab import demo, sim_cli
     from humrep_lab.calibration import cli as calibration_cli
     from humrep_lab.mapping import cli as mapping_cli
     from humrep_lab.motion import cli as motion_cli
@@ -40,12 +40,14 @@ def build_parser() -> argparse.ArgumentParser:
     from humrep_lab.tui import cli as tui_cli
     from humrep_lab.verify import cli as verify_cli
     from humrep_lab.verify import report_cli
+    from instruments.fanuc import cli as fanuc_cli
 
     parser = _Parser(prog="humrep", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"humrep_lab {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    robot_cli.register(sub)
+    fanuc_cli.register(robot_cli.register(sub))   # controller commands join `humrep robot`
+    sim_cli.register(sub)
     motion_cli.register(sub)
     mapping_cli.register(sub)
     program_cli.register(sub)

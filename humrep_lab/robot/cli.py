@@ -80,9 +80,11 @@ def _ik(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``robot`` command group to the top-level parser."""
-    p = sub.add_parser("robot", help="M-20iA forward and inverse kinematics (JSON on stdout)")
+def register(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
+    """Add the ``robot`` command group to the top-level parser; returns its subparsers (the
+    controller commands of :mod:`instruments.fanuc.cli` join them)."""
+    p = sub.add_parser("robot", help="M-20iA kinematics (JSON on stdout) and the controller: "
+                       "upload, run, abort, status, stream")
     rsub = p.add_subparsers(dest="robot_command", metavar="SUBCOMMAND", required=True)
     f = rsub.add_parser("fk", help="tool0 pose in base for a joint vector")
     f.add_argument("--joints", required=True, metavar="J1,J2,J3,J4,J5,J6",
@@ -95,3 +97,4 @@ def register(sub: argparse._SubParsersAction) -> None:
     i.add_argument("--pose", required=True, metavar="X,Y,Z,W,P,R",
                    help="tool0 in base: X, Y, Z in mm, W, P, R in deg (FANUC fixed-axis)")
     i.set_defaults(func=_ik)
+    return rsub

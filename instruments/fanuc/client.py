@@ -219,8 +219,11 @@ class FanucController:
         self._hb.start()
 
     # --- command connection ----------------------------------------------------------------
-    def _drop(self, why: str) -> None:
+    def _drop(self, why: str, bye: bool = False) -> None:
         if self._cmd is not None:
+            if bye:
+                with contextlib.suppress(ControllerError):
+                    self._cmd.send(P.Bye())
             self._cmd.close()
             self._cmd = None
             self.link_note = why
@@ -378,7 +381,7 @@ class FanucController:
             stream.close()
         self._streams.clear()
         with self._cmd_lock:
-            self._drop("closed")
+            self._drop("closed", bye=True)
 
     def __enter__(self) -> FanucController:
         return self

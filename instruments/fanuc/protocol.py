@@ -20,6 +20,9 @@ Messages (type: body)
                        stream_period_us (joint sample period, µs), string controller_id.
  3     HEARTBEAT       int32 sender clock, ms. Both ways on the command connection, every
                        ``HEARTBEAT_S``; a peer silent for ``LINK_TIMEOUT_S`` is gone.
+ 4     BYE             (empty) The client closes the connection on purpose. A command
+                       connection that ends without BYE (host crashed, cable pulled) or goes
+                       silent is a lost host: the server aborts a running program.
 10     RUN             int32 confirmed (must be 1: the operator confirmed this motion; the
                        server refuses 0), string program name.
 11     PAUSE           (empty)
@@ -106,6 +109,11 @@ class HelloAck(Message):
 class Heartbeat(Message):
     TYPE: ClassVar[int] = 3
     time_ms: int = 0
+
+
+@dataclass(frozen=True)
+class Bye(Message):
+    TYPE: ClassVar[int] = 4
 
 
 @dataclass(frozen=True)
@@ -202,7 +210,7 @@ def _body(m: Message) -> bytes:
         return _int(m.time_ms, "time_ms")
     if isinstance(m, Run):
         return _int(1 if m.confirmed else 0, "confirmed") + _str(m.name, "name")
-    if isinstance(m, Pause | Resume | Abort | StatusRequest):
+    if isinstance(m, Bye | Pause | Resume | Abort | StatusRequest):
         return b""
     if isinstance(m, Ack | Error):
         return _int(m.code, "code") + _str(m.text, "text")
@@ -277,8 +285,8 @@ def _decode_body(mtype: int, rid: int, body: bytes) -> Message:
         if confirmed not in (0, 1):
             raise ProtocolError(f"{c.what}: field confirmed: {confirmed}, expected 0 or 1")
         m = Run(rid, c.str("name"), bool(confirmed))
-    elif mtype in (Pause.TYPE, Resume.TYPE, Abort.TYPE, StatusRequest.TYPE):
-        m = {Pause.TYPE: Pause, Resume.TYPE: Resume, Abort.TYPE: Abort,
+    elif mtype in (Bye.TYPE, Pause.TYPE, Resume.TYPE, Abort.TYPE, StatusRequest.TYPE):
+        m = {Bye.TYPE: Bye, Pause.TYPE: Pause, Resume.TYPE: Resume, Abort.TYPE: Abort,
              StatusRequest.TYPE: StatusRequest}[mtype](rid)
     elif mtype in (Ack.TYPE, Error.TYPE):
         code = c.int("code")
@@ -300,7 +308,7 @@ def _decode_body(mtype: int, rid: int, body: bytes) -> Message:
     return m
 
 
-_TYPES: tuple[type[Message], ...] = (Hello, HelloAck, Heartbeat, Run, Pause, Resume, Abort,
+_TYPES: tuple[type[Message], ...] = (Hello, HelloAck, Heartbeat, Bye, Run, Pause, Resume, Abort,
                                       StatusRequest, Ack, StatusReply, Error, Joints)
 
 
@@ -346,6 +354,7 @@ class FrameReader:
 __all__ = [
     "ERR_HOST_LOST", "ERR_NOT_CONFIRMED", "ERR_PROTOCOL", "ERR_UNKNOWN", "ERR_VERSION",
     "HEARTBEAT_S", "LINK_TIMEOUT_S", "MAGIC", "MAX_FRAME", "MAX_STRING", "STATE_CODES", "VERSION",
-    "Abort", "Ack", "Error", "FrameReader", "Heartbeat", "Hello", "HelloAck", "Joints", "Message",
-    "Pause", "ProtocolError", "Resume", "Run", "StatusReply", "StatusRequest", "decode", "encode",
+    "Abort", "Ack", "Bye", "Error", "FrameReader", "Heartbeat", "Hello", "HelloAck", "Joints",
+    "Message", "Pause", "ProtocolError", "Resume", "Run", "StatusReply", "StatusRequest",
+    "decode", "encode",
 ]

@@ -1,8 +1,10 @@
 """Where the controller is and how the driver talks to it (frozen, each default stated once).
 
 Address and credentials come from here or from the environment (``HUMREP_FANUC_HOST``,
-``HUMREP_FANUC_FTP_USER``, ``HUMREP_FANUC_FTP_PASSWORD``); they are never written into session
-files or logs: :meth:`FanucSettings.record` is what outputs may store.
+``HUMREP_FANUC_FTP_PORT``, ``HUMREP_FANUC_COMMAND_PORT``, ``HUMREP_FANUC_STREAM_PORT``,
+``HUMREP_FANUC_ABORT_PORT``, ``HUMREP_FANUC_FTP_USER``, ``HUMREP_FANUC_FTP_PASSWORD``); the
+credentials are never written into session files or logs: :meth:`FanucSettings.record` is what
+outputs may store.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import os
 from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
+from humrep_lab.errors import InputFormatError
 from instruments.fanuc.protocol import HEARTBEAT_S, LINK_TIMEOUT_S
 
 
@@ -37,10 +40,19 @@ class FanucSettings:
         """These settings with ``HUMREP_FANUC_*`` environment variables applied."""
         env = dict(os.environ if env is None else env)
         changes: dict[str, Any] = {}
-        for key, name in (("HUMREP_FANUC_HOST", "host"), ("HUMREP_FANUC_FTP_USER", "ftp_user"),
-                          ("HUMREP_FANUC_FTP_PASSWORD", "ftp_password")):
-            if env.get(key):
-                changes[name] = env[key]
+        for name in ("host", "ftp_user", "ftp_password", "ftp_port", "command_port",
+                     "stream_port", "abort_port"):
+            value = env.get(f"HUMREP_FANUC_{name.upper()}")
+            if not value:
+                continue
+            if name.endswith("_port"):
+                if not value.isdigit() or not 0 < int(value) < 65536:
+                    raise InputFormatError(f"{value!r} is not a port number",
+                                           field=f"HUMREP_FANUC_{name.upper()}",
+                                           expected="1..65535")
+                changes[name] = int(value)
+            else:
+                changes[name] = value
         return replace(self, **changes)
 
     def record(self) -> dict[str, Any]:

@@ -21,8 +21,9 @@ protocols go):
   current ITP sample (a real HOLD decelerates over the acceleration time).
 * **Joint stream** at ``stream_period_s`` (8 ms = 1/ITP by default; 12 ms gives 83 Hz) with the
   controller's own clock (``clock_offset_s`` + (1 + ``clock_drift``) · lab time, in ms).
-* **Heartbeats** both ways; a host silent for ``LINK_TIMEOUT_S`` is dropped, and with
-  ``abort_on_host_loss`` a running program is aborted (HRMP-020). The server survives every
+* **Heartbeats** both ways; a host silent for ``LINK_TIMEOUT_S``, or whose connection ends
+  without BYE, is lost: it is dropped, and with ``abort_on_host_loss`` a running program is
+  aborted (HRMP-020). The server survives every
   disconnect and accepts the next client, one client per connection (like a KAREL server tag).
 
 Ground truth (plant constants, clock offset/drift, :meth:`SimController.true_joints_at`) is for
@@ -624,6 +625,8 @@ def _command_session(ctrl: SimController, stop: threading.Event, abort_only: boo
                                               f"HRMP-001 {exc}"[:P.MAX_STRING])))
                 lost = True
                 break
+        if any(isinstance(m, P.Bye) for m in msgs):
+            break                        # closed on purpose: the program carries on
         for m in msgs:
             if isinstance(m, P.Heartbeat):
                 continue

@@ -281,3 +281,14 @@ def test_close_leaves_no_thread_behind(sim_controller, program_path):
     assert set(threading.enumerate()) <= before
     with pytest.raises(ControllerError, match="closed"):
         c.status()
+
+
+def test_a_clean_close_leaves_the_program_running(sim_controller, program_path):
+    """BYE: the operator's client may go away on purpose (`humrep robot run` without --wait)."""
+    with FanucController(settings_for(sim_controller)) as c:
+        c.upload(program_path)
+        run_to_end(c, "T_INIT")
+        c.run("T", confirm=True)
+    with FanucController(settings_for(sim_controller)) as c:
+        assert c.status().state == ProgramState.RUNNING
+        assert wait_for(c, {ProgramState.IDLE, ProgramState.ABORTED}).state == ProgramState.IDLE

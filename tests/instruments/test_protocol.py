@@ -23,7 +23,8 @@ messages = st.one_of(
     st.builds(P.HelloAck, int32, int32, int32, int32, text),
     st.builds(P.Heartbeat, int32, int32),
     st.builds(P.Run, int32, text, st.booleans()),
-    st.builds(P.Pause, int32), st.builds(P.Resume, int32), st.builds(P.Abort, int32),
+    st.builds(P.Bye, int32), st.builds(P.Pause, int32), st.builds(P.Resume, int32),
+    st.builds(P.Abort, int32),
     st.builds(P.StatusRequest, int32),
     st.builds(P.Ack, int32, int32, text),
     st.builds(P.StatusReply, int32, st.sampled_from(list(ProgramState)), int32, int32, int32,
@@ -69,6 +70,7 @@ def test_transcript_bytes_are_pinned():
          "00000028 0000001e 00000000 00000007 0036ee88 3fc00000 c0000000 00000000 00000000"
          " c2b40000 00000000"),
         (P.Abort(4), "00000008 0000000d 00000004"),
+        (P.Bye(0), "00000008 00000004 00000000"),
     ]
     for m, hexes in transcript:
         assert P.encode(m).hex() == hexes.replace(" ", ""), m
