@@ -59,11 +59,12 @@ def bench_stream(seconds: float, period_s: float) -> None:
     dc = (np.diff(t_c) - period_s) * 1e3
     dh = (np.diff(t_h) - period_s) * 1e3
     emit("stream", len(seq), wall, rate_hz=round(1 / period_s, 2),
-         expected=int(round(wall / period_s)),
+         expected=round(wall / period_s),
          lost=int((steps[steps > 1] - 1).sum()), duplicated=int((steps <= 0).sum()),
          controller_jitter_ms={"std": round(float(dc.std()), 4),
                                "max": round(float(np.abs(dc).max()), 4)},
-         host_jitter_ms={"std": round(float(dh.std()), 3), "max": round(float(np.abs(dh).max()), 3)},
+         host_jitter_ms={"std": round(float(dh.std()), 3),
+                         "max": round(float(np.abs(dh).max()), 3)},
          cpu_share=round(cpu / wall, 4), machine=machine())
 
 

@@ -630,7 +630,9 @@ def _command_session(ctrl: SimController, stop: threading.Event, abort_only: boo
         for m in msgs:
             if isinstance(m, P.Heartbeat):
                 continue
-            if abort_only and not isinstance(m, P.Abort | P.StatusRequest):
+            if isinstance(m, P.Bye):
+                continue
+            if abort_only and not isinstance(m, P.Abort):
                 reply: P.Message = P.Error(m.request_id, P.ERR_UNKNOWN,
                                            "HRMP-003 the abort connection takes ABORT only")
             else:
