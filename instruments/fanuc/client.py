@@ -69,6 +69,10 @@ class _Link:
             rid = self.next_id()
             self.send(P.Hello(rid))
             ack = self.reply(rid, time.monotonic() + s.call_timeout_s)
+        except ControllerTimeoutError as exc:
+            self.close()
+            raise ControllerTimeoutError(f"{exc}; no HELLO answer: is another client holding "
+                                         "this server tag (one client per tag)?") from None
         except ControllerError:
             self.close()
             raise
@@ -244,7 +248,9 @@ class FanucController:
                 self._drop(str(exc))
                 raise ControllerConnectionError(f"{action}: {exc}") from None
             except ControllerTimeoutError as exc:
-                self._drop(str(exc))      # a late reply must not answer the next request
+                # a late reply must not answer the next request: a new connection; BYE, so a
+                # merely slow link does not count as a lost host (the program carries on)
+                self._drop(str(exc), bye=True)
                 raise ControllerTimeoutError(f"{action}: {exc}") from None
 
     def _heartbeats(self) -> None:
@@ -266,7 +272,7 @@ class FanucController:
                     continue
                 if time.monotonic() - link.last_rx > s.link_timeout_s:
                     self._drop(f"{link.what}: no heartbeat from the controller for "
-                               f"{s.link_timeout_s:g} s")
+                               f"{s.link_timeout_s:g} s", bye=True)
             finally:
                 self._cmd_lock.release()
 
