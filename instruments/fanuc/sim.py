@@ -132,7 +132,8 @@ class SimController:
         self.faults = faults or SimFaults()
         self.clearance = clearance
         self.model = m20ia()
-        self.limits = self.model.limits       # the plant's position limits (alarm MOTN-017)
+        # the plant's limits, FANUC convention: positions (MOTN-017) and speeds (HRMP-031)
+        self.limits = self.model.limits
         self._lock = threading.RLock()
         self._programs: dict[str, _Stored] = {}
         self.selected: str | None = None      # the pendant's selection (set by tests/operator)
@@ -277,10 +278,9 @@ class SimController:
             lim = self.limits
             axis = int(np.argmax((q[i] < lim.lower) | (q[i] > lim.upper))) + 1
             candidates.append((float(t[i]), (ERR_LIMIT, f"MOTN-017 Limit error (G:1 A:{axis})")))
-        util = run.peak_velocity_utilisation(self.model)
-        if (util > 1 + 1e-6).any():
-            vu = np.abs(urdf_to_fanuc(run.qd)) / self.model.limits.velocity
-            over = (vu > 1 + 1e-6).any(axis=1)
+        vu = np.abs(urdf_to_fanuc(run.qd)) / self.limits.velocity
+        over = (vu > 1 + 1e-6).any(axis=1)
+        if over.any():
             i = int(np.argmax(over))
             axis = int(np.argmax(vu[i])) + 1
             candidates.append((float(t[i]), (ERR_SPEED, f"HRMP-031 J{axis} speed over its "

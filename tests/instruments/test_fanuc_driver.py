@@ -292,3 +292,25 @@ def test_a_clean_close_leaves_the_program_running(sim_controller, program_path):
     with FanucController(settings_for(sim_controller)) as c:
         assert c.status().state == ProgramState.RUNNING
         assert wait_for(c, {ProgramState.IDLE, ProgramState.ABORTED}).state == ProgramState.IDLE
+
+
+def test_plant_speed_limit_and_cell_clearance_raise_alarms(program_path):
+    lim = m20ia().limits
+    slow = lim.velocity.copy()
+    slow[0] = np.radians(10.0)      # the plant allows J1 10 deg/s; the program asks 25 deg/s
+    with SimControllerServer(SimControllerSettings(**FAST)) as sim, \
+            FanucController(settings_for(sim)) as c:
+        sim.controller.limits = replace(lim, velocity=slow)
+        c.upload(program_path)
+        run_to_end(c, "T_INIT")
+        st = run_to_end(c, "T")
+        assert st.state == ProgramState.ALARM and st.error_text.startswith("HRMP-031 J1")
+    with SimControllerServer(SimControllerSettings(**FAST),
+                             clearance=lambda q: q[:, 0] > np.radians(12.0)) as sim, \
+            FanucController(settings_for(sim)) as c:
+        c.upload(program_path)
+        run_to_end(c, "T_INIT")
+        st = run_to_end(c, "T")
+        assert st.state == ProgramState.ALARM and "clearance" in st.error_text
+        q = sim.controller.true_joints_at(sim.controller.clock.now())
+        assert np.radians(11.0) < q[0] <= np.radians(12.5)   # stopped at the first hit sample
