@@ -379,8 +379,11 @@ class SimController:
                 self._advance(float(t_lab.max()))
             if self._run is None:
                 return np.broadcast_to(self._q_rest, (len(t_lab), 6)).copy()
-            tau = np.minimum(np.array([self._tau(t) for t in t_lab]), self._stop_tau)
-            return self._q_at(tau)
+            if self._paused_since is not None:
+                tau = np.full(len(t_lab), self._tau(self._paused_since))
+            else:
+                tau = t_lab - self._t_start - self._paused_total
+            return self._q_at(np.clip(tau, 0.0, self._stop_tau))
 
     def true_joints_at(self, t_s: float) -> np.ndarray:
         """:class:`~instruments.simclock.RobotStateSource`: the joints (6,) at lab time ``t_s``."""
@@ -625,6 +628,9 @@ def _command_session(ctrl: SimController, stop: threading.Event, abort_only: boo
                                               f"HRMP-001 {exc}"[:P.MAX_STRING])))
                 lost = True
                 break
+        if ctrl.faults.stall and not abort_only:   # stalled while receiving: hold them
+            pending = msgs
+            continue
         if any(isinstance(m, P.Bye) for m in msgs):
             break                        # closed on purpose: the program carries on
         for m in msgs:

@@ -4,6 +4,8 @@ programs (about a second of motion) to run on it. Everything is closed after eac
 
 from __future__ import annotations
 
+import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -44,6 +46,18 @@ def write_programs(folder: Path, name: str = "T", targets=((10.0, 5.0, 0.0, 0.0,
     main = TPProgram(name, tuple(body), positions)
     save_ls(init, folder)
     return save_ls(main, folder, init=init)
+
+
+@pytest.fixture(autouse=True)
+def no_thread_left_behind():
+    """Every thread a test starts (simulator servers, driver readers, proxies) has ended."""
+    before = set(threading.enumerate())
+    yield
+    deadline = time.monotonic() + 10.0
+    while (left := [t for t in threading.enumerate() if t not in before and t.is_alive()]):
+        if time.monotonic() > deadline:
+            raise AssertionError(f"threads left running: {[t.name for t in left]}")
+        time.sleep(0.02)
 
 
 @pytest.fixture
