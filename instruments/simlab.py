@@ -28,6 +28,12 @@ class SimLabSettings:
     controller: FanucSettings = SIM_LAB
     controller_sim: SimControllerSettings = field(default_factory=SimControllerSettings)
 
+    @classmethod
+    def on_free_ports(cls) -> SimLabSettings:
+        """Every server on a free port (tests; read the bound ones from ``SimLab``)."""
+        return cls(controller=FanucSettings(ftp_port=0, command_port=0, stream_port=0,
+                                            abort_port=0))
+
 
 class SimLab:
     """The controller simulator (and, when given, the tracker) on one clock; close() stops all."""

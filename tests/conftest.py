@@ -1,4 +1,5 @@
-"""Shared fixtures: paths to the real recorded data and a seeded random generator."""
+"""Shared fixtures: paths to the real recorded data, a seeded random generator, and a fresh
+simulated lab per test (its servers on free loopback ports, closed after the test)."""
 
 from __future__ import annotations
 
@@ -23,3 +24,13 @@ def realdata() -> Path:
     if not REALDATA.is_dir():
         pytest.skip(f"real data not found at {REALDATA}")
     return REALDATA
+
+
+@pytest.fixture
+def sim_lab():
+    """A fresh :class:`instruments.simlab.SimLab` on free ports; ``lab.driver_settings()`` gives
+    the controller driver's settings."""
+    from instruments.simlab import SimLab, SimLabSettings
+
+    with SimLab(SimLabSettings.on_free_ports()) as lab:
+        yield lab

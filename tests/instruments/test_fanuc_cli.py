@@ -75,11 +75,24 @@ def test_sim_lab_serves_and_stops(capsys):
     code, out, _ = cli(capsys, "sim", "controller", "--seconds", "0.2")
     addresses = json.loads(out)
     assert code == 0 and set(addresses) == {"ftp", "command", "stream", "abort"}
-    lab_settings = SimLabSettings(controller=settings_for_free_ports())
-    with SimLab(lab_settings, tracker_factory=lambda clock, robot: Probe(clock, robot)) as lab:
+    with SimLab(SimLabSettings.on_free_ports(),
+                tracker_factory=lambda clock, robot: Probe(clock, robot)) as lab:
         assert lab.tracker.robot is lab.controller.controller
+        assert lab.tracker.clock is lab.clock is lab.controller.controller.clock
         assert set(lab.addresses()) == {"controller"}
     assert lab.tracker.closed
+
+
+def test_the_sim_lab_fixture_drives_like_a_controller(sim_lab, program_path):
+    from instruments.fanuc.client import FanucController
+
+    with FanucController(sim_lab.driver_settings()) as c:
+        assert c.upload(program_path).verified
+        c.run("T_INIT", confirm=True)
+        robot = sim_lab.controller.controller
+        assert c.status().program == "T_INIT"
+        q = robot.true_joints_at(sim_lab.clock.now())
+        assert q.shape == (6,) and np.isfinite(q).all()
 
 
 class Probe:
@@ -90,11 +103,6 @@ class Probe:
 
     def close(self):
         self.closed = True
-
-
-def settings_for_free_ports():
-    from instruments.fanuc.settings import FanucSettings
-    return FanucSettings(ftp_port=0, command_port=0, stream_port=0, abort_port=0)
 
 
 def test_a_mapped_program_runs_on_the_simulator_and_verifies(capsys, env, tmp_path):
