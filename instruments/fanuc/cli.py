@@ -116,13 +116,15 @@ def _stream(args: argparse.Namespace) -> int:
     t_c = np.concatenate([p.t_controller_s for p in pages])
     t_h = np.concatenate([p.t_host_s for p in pages])
     q = np.concatenate([p.q for p in pages])
-    write_joint_table(args.out, t_c - t_c[0], q,
-                      extra={"t_controller": t_c, "t_host": t_h, "seq": seq})
     steps = np.diff(seq)
     doc = {"out": str(args.out), "samples": len(seq),
            "lost": int((steps[steps > 1] - 1).sum()), "duplicated": int((steps <= 0).sum()),
            "seconds": round(float(t_c[-1] - t_c[0]), 4), "controller": settings,
            "humrep_lab_version": __version__}
+    write_joint_table(args.out, t_c - t_c[0], q,
+                      extra={"t_controller": t_c, "t_host": t_h, "seq": seq},
+                      metadata={"source": "humrep robot stream", **doc,
+                                "joints": "rad, URDF convention (J3 converted from FANUC)"})
     print(json.dumps(doc))
     return 0
 

@@ -42,6 +42,11 @@ Messages (type: body)
                        (J3 against the horizontal). Stream connection only, one per sample.
 =====  ==============  =====================================================================
 
+On the stream connection the samples themselves are the heartbeat: a client that receives
+none for ``LINK_TIMEOUT_S`` reports the stream lost. There is no checksum: TCP's protects the
+bytes, and the decoder checks every length, code and string it reads. The controller clock is
+an int32 of ms (it wraps after 24.8 days of uptime).
+
 Every decoder error raises :class:`ProtocolError` (never anything else), whatever the bytes.
 """
 

@@ -9,6 +9,7 @@ import threading
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 
 from humrep_lab.cli import main
@@ -148,6 +149,9 @@ def test_a_mapped_program_runs_on_the_simulator_and_verifies(capsys, env, tmp_pa
     table = pd.read_parquet(achieved)
     assert {"t", "q1", "q6", "t_controller", "t_host", "seq"} <= set(table.columns)
     assert (np.diff(table["seq"]) == 1).all()
+    meta = json.loads(pq.read_schema(achieved).metadata[b"humrep"])
+    assert meta["lost"] == 0 and meta["humrep_lab_version"] and meta["controller"]["host"]
+    assert "ftp_password" not in json.dumps(meta)
     code, out, err = cli(capsys, "verify", "--desired", trial, "--achieved", achieved,
                          "--mapping", mapping / "trial.mapping.json", "--out",
                          tmp_path / "verify", "--json", "--no-kinetics")

@@ -152,8 +152,11 @@ JOINT_TABLE_COLUMNS = ("t", "q1", "q2", "q3", "q4", "q5", "q6")
 
 
 def write_joint_table(path: str | Path, times: ArrayLike, q: ArrayLike,
-                      extra: dict[str, ArrayLike] | None = None) -> None:
-    """Write ``t, q1..q6`` (s, rad URDF) and optional extra columns as Parquet, atomically."""
+                      extra: dict[str, ArrayLike] | None = None,
+                      metadata: dict | None = None) -> None:
+    """Write ``t, q1..q6`` (s, rad URDF) and optional extra columns as Parquet, atomically;
+    ``metadata`` (JSON-able: settings, version, provenance) goes under the schema key
+    ``humrep``."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -166,6 +169,11 @@ def write_joint_table(path: str | Path, times: ArrayLike, q: ArrayLike,
     if len(lengths) != 1:
         raise ValueError(f"joint table columns of different lengths {sorted(lengths)}")
     table = pa.table({k: float64_column(v) for k, v in columns.items()})
+    if metadata is not None:
+        import json
+
+        from humrep_lab.fileio import json_safe
+        table = table.replace_schema_metadata({"humrep": json.dumps(json_safe(metadata))})
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
 
