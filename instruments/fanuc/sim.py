@@ -17,8 +17,10 @@ protocols go):
   PAUSE freezes the program clock, ABORT stops. Alarms (state ALARM with code and text): a joint
   outside its position limits (MOTN-017), a joint over its speed limit, a cell-clearance hook
   (``clearance``: (M, 6) URDF joints → (M,) bool "in collision", for engineer 10's cell), and an
-  injected alarm (:class:`SimFaults`). Simplification: pause and abort stop the robot at the
-  current ITP sample (a real HOLD decelerates over the acceleration time).
+  injected alarm (:class:`SimFaults`). Simplifications: pause and abort stop the robot at the
+  current ITP sample (a real HOLD decelerates over the acceleration time); the next RUN clears
+  an alarm (the real controller wants a RESET from the pendant or UOP first); an ABORT that
+  arrives while a RUN is being prepared cancels it.
 * **Joint stream** at ``stream_period_s`` (8 ms = 1/ITP by default; 12 ms gives 83 Hz) with the
   controller's own clock (``clock_offset_s`` + (1 + ``clock_drift``) · lab time, in ms).
 * **Heartbeats** both ways; a host silent for ``LINK_TIMEOUT_S``, or whose connection ends
@@ -148,6 +150,7 @@ class SimController:
         self._stop_tau = 0.0                  # program time at which the run stops
         self._stop_error = (0, "")            # alarm at _stop_tau, (0, "") = normal end
         self.runs: list[tuple[str, float]] = []  # (program, lab time of RUN), for tests/benchmarks
+        self._aborts = 0                      # ABORTs so far: one during a RUN's start wins
 
     # --- clocks ----------------------------------------------------------------------------
     def controller_ms(self, t_lab: float) -> int:
@@ -310,6 +313,7 @@ class SimController:
             if st is None:
                 return ERR_RUN_FAILED, f"INTP-105 Run request failed: no program {name}"
             q0 = self._q_rest.copy()
+            aborts = self._aborts
         try:
             run = simulate(st.program, start_joints_urdf=q0, settings=self.plant,
                            model=self.model)
@@ -320,6 +324,8 @@ class SimController:
                 return self._error
         stop_tau, err = self._first_alarm(run)
         with self._lock:
+            if self._aborts != aborts:
+                return ERR_RUN_FAILED, f"INTP-105 Run request failed: {name} aborted while starting"
             self._run, self._program, self._error = run, name, (0, "")
             self._state = ProgramState.RUNNING
             self._t_start = self.clock.now()
@@ -349,6 +355,7 @@ class SimController:
     def abort(self, code: int = 0, text: str = "") -> tuple[int, str]:
         """ABORT (always accepted; a no-op when nothing runs)."""
         with self._lock:
+            self._aborts += 1
             now = self.clock.now()
             self._advance(now)
             if self._state in (ProgramState.RUNNING, ProgramState.PAUSED):

@@ -314,3 +314,22 @@ def test_plant_speed_limit_and_cell_clearance_raise_alarms(program_path):
         assert st.state == ProgramState.ALARM and "clearance" in st.error_text
         q = sim.controller.true_joints_at(sim.controller.clock.now())
         assert np.radians(11.0) < q[0] <= np.radians(12.5)   # stopped at the first hit sample
+
+
+def test_an_abort_while_run_is_being_prepared_wins(monkeypatch, program_path):
+    from instruments.fanuc import sim as sim_module
+    from instruments.fanuc.ls import write_ls
+
+    ctrl = sim_module.SimController()
+    for p in (program_path.with_name("T_INIT.LS"), program_path):
+        assert ctrl.load(p.name, write_ls(load_ls(p)).encode())[0] is None
+    real = sim_module.simulate
+
+    def abort_meanwhile(*a, **k):
+        ctrl.abort()                  # the operator's ABORT lands during the RUN's preparation
+        return real(*a, **k)
+
+    monkeypatch.setattr(sim_module, "simulate", abort_meanwhile)
+    code, text = ctrl.start("T", True)
+    assert code == sim_module.ERR_RUN_FAILED and "aborted while starting" in text
+    assert ctrl.status().state == ProgramState.IDLE and ctrl.runs == []
