@@ -333,3 +333,27 @@ def test_an_abort_while_run_is_being_prepared_wins(monkeypatch, program_path):
     code, text = ctrl.start("T", True)
     assert code == sim_module.ERR_RUN_FAILED and "aborted while starting" in text
     assert ctrl.status().state == ProgramState.IDLE and ctrl.runs == []
+
+
+@pytest.mark.parametrize(("file_name", "reply"), [
+    ("1ABC.LS", "not a letter"),
+    ("A" * 37 + ".LS", "more than 36"),
+    ("BAD-NAME.LS", "contains '-'"),
+    ("GOOD.TP", "only .LS programs"),
+    ("OTHER.LS", "does not match the file name"),
+])
+def test_the_controller_applies_its_naming_rules(sim_controller, program_path, file_name,
+                                                 reply):
+    import ftplib
+    import io
+
+    data = program_path.read_bytes().replace(b"/PROG  T\r\n", b"/PROG  X\r\n")
+    session = ftp.connect(settings_for(sim_controller))
+    try:
+        with pytest.raises(ftplib.error_perm, match=reply):
+            session.storbinary(f"STOR {file_name}", io.BytesIO(data))
+        with pytest.raises(ftplib.error_perm, match="upload programs to MD:"):
+            session.storbinary("STOR /X.LS", io.BytesIO(data))
+    finally:
+        session.close()
+    assert sim_controller.controller.programs() == []
