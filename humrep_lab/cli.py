@@ -40,12 +40,14 @@ def build_parser() -> argparse.ArgumentParser:
     from humrep_lab.tui import cli as tui_cli
     from humrep_lab.verify import cli as verify_cli
     from humrep_lab.verify import report_cli
+    from instruments.fanuc import cli as fanuc_cli
 
     parser = _Parser(prog="humrep", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"humrep_lab {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    robot_cli.register(sub)
+    fanuc_cli.register(robot_cli.register(sub))   # controller commands join `humrep robot`
+    sim_cli.register(sub)
     motion_cli.register(sub)
     mapping_cli.register(sub)
     program_cli.register(sub)
@@ -55,7 +57,6 @@ def build_parser() -> argparse.ArgumentParser:
     session_cli.register(sub)
     tui_cli.register(sub)
     calibration_cli.register(sub)
-    sim_cli.register(sub)
     return parser
 
 
