@@ -43,8 +43,9 @@ def _setting(ctx: StepContext, key: str, default: Any, kind: type | tuple[type, 
 def prepare_step(ctx: StepContext) -> StepOutcome:
     """Read the trial, window, resample, smooth (``[settings.prepare]``: rate_hz 200,
     smooth true, remove_progression false); writes ``trial.parquet``."""
-    from humrep_lab.motion.cli import ConvertSettings, prepare
     from humrep_lab.motion.io import read_trajectory, write_trajectory
+    from humrep_lab.motion.prepare import prepare
+    from humrep_lab.motion.settings import ConvertSettings
 
     trial = ctx.spec.trial
     assert trial is not None

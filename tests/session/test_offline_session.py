@@ -1,0 +1,40 @@
+"""The shipped dry-run protocol end to end through ``humrep run`` (the real handlers, the
+bundled trial): every step done, outputs where the records say, a verification result."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from humrep_lab.cli import main
+from humrep_lab.session.protocol import load_protocol
+from humrep_lab.session.store import SessionStore
+from humrep_lab.verify.signals import VARIABLES
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.mark.timeout(300)
+def test_dry_run_protocol_runs_headless_and_resumes_nothing_twice(tmp_path, capsys):
+    protocol = ROOT / "protocols" / "dry-run.toml"
+    assert main(["run", str(protocol), "--sessions", str(tmp_path), "--json"]) in (0, 1)
+    doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    store = SessionStore.open(doc["session"])
+    steps = load_protocol(store.protocol_path()).steps()
+    assert doc["status"] == "completed", doc
+    assert set(doc["steps"].values()) == {"done"}
+    for spec in steps:
+        path, rec = store.completed(spec)
+        for rel in rec.outputs.values():
+            assert (path / rel).exists(), (spec.name, rel)
+    verify = next(s for s in steps if s.kind == "verify")
+    _, rec = store.completed(verify)
+    assert set(rec.summary["nmae_percent"]) == set(VARIABLES)
+    assert all(v is None or v >= 0 for v in rec.summary["nmae_percent"].values())
+    # a second run of a completed session does nothing and adds no attempt
+    assert main(["run", "--resume", doc["session"], "--json"]) == 0
+    assert all(len(store.attempts(s)) == 1 for s in steps)
+    assert main(["session", "status", doc["session"], "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["next"] is None
