@@ -17,6 +17,16 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+# Per-marker status bits (``TrackerFrame.marker_flags``).
+MARKER_MISSING = 0x1            # not seen in this frame (its coordinates are NaN)
+
+# Per-frame status bits (``TrackerFrame.frame_flags``): the OAPI's own values, plus our gap bit.
+FRAME_BUFFER_OVERRUN = 0x1      # the device buffer overflowed: frames were lost
+FRAME_OVERRUN = 0x2             # the device could not finish a frame in its period
+FRAME_TOOL_CONFIG_CHANGED = 0x10  # a strober or tool was plugged/unplugged: re-configure
+FRAME_DATA_MISSED = 0x20        # the device missed frame data
+FRAME_GAP_BEFORE = 0x100        # frame numbers were skipped between the previous frame and this
+
 
 @dataclass(frozen=True)
 class RigidBodyDefinition:
@@ -59,6 +69,7 @@ class TrackerFrame:
     markers_m: np.ndarray               # (M, 3) in OT, m; NaN rows where missing
     marker_flags: np.ndarray            # (M,) uint8 per-marker status flags (0 = fine)
     bodies: Mapping[str, RigidBodyPose] = field(default_factory=dict)
+    frame_flags: int = 0                # FRAME_* bits (0 = fine)
 
 
 @runtime_checkable
