@@ -33,11 +33,12 @@ class FakeOapi:
 
     def __init__(self, positions_mm: Callable[[int], np.ndarray] | np.ndarray,
                  *, camera_file: str = "standard", system_flags: int = oapi.OPTOTRAK_CERTUS_FLAG,
-                 n_sensors: int = 3) -> None:
+                 n_sensors: int = 3, realtime: bool = False) -> None:
         self._positions = positions_mm
         self.camera_file = camera_file
         self.system_flags = system_flags
         self.n_sensors = n_sensors
+        self.realtime = realtime      # frames advance at the collection's rate once activated
         self.calls: list[tuple[str, tuple]] = []
         self.state = "off"            # off, loaded, initialized, setup, active
         self.camera_loaded: str | None = None
@@ -221,6 +222,8 @@ class FakeOapi:
         if self.state != "setup":
             return self._state_error("OptotrakActivateMarkers: collection not set up")
         self.state = "active"
+        if self.realtime:
+            self.run_realtime(self.collection["frame_hz"])
         return 0
 
     def _deactivate(self) -> int:

@@ -1,0 +1,341 @@
+"""A simulated Optotrak that watches the simulated robot through the calibration chain.
+
+:class:`SimulatedTracker` implements ``Tracker``. It reads the robot's true joints from a
+``RobotStateSource`` at lab time (``SimClock``), runs the FK, and places the markers of
+
+* the hemisphere body on the flange: ``T_OT_HS = inv(T_R_OT) · T_R_EE(q) · T_EE_HS``,
+* the digitizing probe, when a probe path (``T_OT_probe`` over lab time) is given,
+
+in the tracker frame ``OT`` (camera at the origin, looking along −z: markers in front have
+z < 0, as in NDI's emulator). Per frame: isotropic 3D noise (``noise_rms_m``, default 0.1 mm
+RMS, the Certus specification order), markers hidden when their LED normal turns beyond the
+visibility cone from the camera direction, random dropouts, and blackouts on request. Frames are
+numbered on the tracker's own clock, ``t_device = offset + (1 + drift) · t_lab``. Rigid-body
+poses are fitted to the *noisy visible* markers from the configured definitions (as the OAPI's
+rigid-on-host does), so estimators see only what a real tracker would give them.
+
+Ground truth (``truth``: the scene, the clock's offset and drift, true poses per frame) is for
+tests and benchmarks only; estimation code never reads it.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from humrep_lab.geometry.fits import kabsch
+from humrep_lab.geometry.se3 import inv, make_pose
+from humrep_lab.geometry.so3 import exp_so3
+from humrep_lab.robot import RobotModel, fk, m20ia
+from instruments.optotrak.errors import TrackerStateError
+from instruments.optotrak.interface import (
+    MARKER_MISSING,
+    RigidBodyDefinition,
+    RigidBodyPose,
+    TrackerFrame,
+    TrackerSettings,
+)
+from instruments.optotrak.limits import check_settings
+from instruments.simclock import RobotStateSource, SimClock
+
+ProbePath = Callable[[np.ndarray], np.ndarray]   # lab times (N,) -> T_OT_probe (N, 4, 4)
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerBody:
+    """A physical marker set: positions (K, 3) m and unit LED normals (K, 3), body frame."""
+
+    name: str
+    markers_m: np.ndarray
+    normals: np.ndarray
+
+    def definition(self, first_marker: int) -> RigidBodyDefinition:
+        """Its rigid-body definition (what a ``.rig`` of it would say)."""
+        return RigidBodyDefinition(self.name, self.markers_m.copy(), first_marker,
+                                   self.normals.copy())
+
+
+def hemisphere_body(radius_m: float = 0.05, n_ring: int = 6, elevation_deg: float = 55.0,
+                    ) -> MarkerBody:
+    """Markers on a dome: one at the pole (+z) and a ring of ``n_ring``; normals radial."""
+    el = math.radians(elevation_deg)
+    az = np.arange(n_ring) * 2 * np.pi / n_ring
+    ring = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az),
+                            np.full(n_ring, np.sin(el))])
+    dirs = np.vstack([[0.0, 0.0, 1.0], ring])
+    return MarkerBody("hemisphere", radius_m * dirs, dirs)
+
+
+def probe_body() -> tuple[MarkerBody, np.ndarray]:
+    """A 4-marker digitizing probe (markers facing +z) and its tip in the probe frame (m)."""
+    m = np.array([[0.0, 0.0, 0.0], [0.045, 0.0, 0.0], [0.0, 0.060, 0.0], [0.030, 0.040, 0.005]])
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    return MarkerBody("probe", m, n), np.array([0.010, -0.140, -0.020])
+
+
+def look_at(camera_R: np.ndarray, target_R: np.ndarray, up_R=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """``T_R_OT`` of a camera at ``camera_R`` looking at ``target_R`` (OT: −z toward the scene,
+    x up, as the Certus)."""
+    z = np.asarray(camera_R, float) - np.asarray(target_R, float)
+    z /= np.linalg.norm(z)
+    x = np.asarray(up_R, float) - z * np.dot(up_R, z)
+    x /= np.linalg.norm(x)
+    return make_pose(np.column_stack([x, np.cross(z, x), z]), camera_R)
+
+
+def default_T_R_OT() -> np.ndarray:
+    """The camera 2.5 m in front of and above the robot's working region."""
+    return look_at([3.3, 0.8, 1.7], [1.1, 0.0, 1.0])
+
+
+def default_T_EE_HS() -> np.ndarray:
+    """The hemisphere 80 mm out along the flange axis, its pole along the flange z."""
+    return make_pose(exp_so3([0.0, 0.0, 0.3]), [0.0, 0.01, 0.08])
+
+
+def pivoting_probe(pivot_OT_m, tip_probe_m, amplitude_deg: float = 25.0,
+                   period_s: float = 6.0, R0=None) -> ProbePath:
+    """The probe swivelling about its tip held in a divot at ``pivot_OT_m`` (two axes)."""
+    pivot = np.asarray(pivot_OT_m, float)
+    tip = np.asarray(tip_probe_m, float)
+    R0 = np.eye(3) if R0 is None else np.asarray(R0, float)
+    a = math.radians(amplitude_deg)
+
+    def path(t: np.ndarray) -> np.ndarray:
+        w = 2 * np.pi * np.asarray(t, float) / period_s
+        rv = np.column_stack([a * np.sin(w), a * np.sin(1.7 * w + 0.4), 0.3 * a * np.sin(0.6 * w)])
+        R = R0 @ exp_so3(rv)
+        return make_pose(R, pivot - R @ tip)
+    return path
+
+
+def tracing_probe(center_OT_m, radius_m: float, tip_probe_m, period_s: float = 4.0,
+                  R0=None) -> ProbePath:
+    """The probe's tip tracing a circle of ``radius_m`` in the OT x-y plane, orientation fixed."""
+    c = np.asarray(center_OT_m, float)
+    tip = np.asarray(tip_probe_m, float)
+    R0 = np.eye(3) if R0 is None else np.asarray(R0, float)
+
+    def path(t: np.ndarray) -> np.ndarray:
+        w = 2 * np.pi * np.asarray(t, float) / period_s
+        p = c + radius_m * np.column_stack([np.cos(w), np.sin(w), np.zeros_like(w)])
+        R = np.broadcast_to(R0, (len(w), 3, 3))
+        return make_pose(R, p - R @ tip)
+    return path
+
+
+@dataclass(frozen=True)
+class SwayingRobot:
+    """A tiny ``RobotStateSource``: joints ``q0 + A · sin(2π t / period + phase)`` (rad)."""
+
+    q0: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    amplitude: tuple[float, ...] = (0.1, 0.08, 0.08, 0.2, 0.2, 0.3)
+    period_s: float = 8.0
+
+    def true_joints_at(self, t_s: float) -> np.ndarray:
+        ph = np.arange(6) * 0.7
+        return (np.asarray(self.q0) + np.asarray(self.amplitude)
+                * np.sin(2 * np.pi * t_s / self.period_s + ph))
+
+
+@dataclass(frozen=True, eq=False)
+class SimScene:
+    """The simulated cell as the tracker sees it (ground truth)."""
+
+    T_R_OT: np.ndarray = field(default_factory=default_T_R_OT)
+    T_EE_HS: np.ndarray = field(default_factory=default_T_EE_HS)
+    hemisphere: MarkerBody = field(default_factory=hemisphere_body)
+    probe: MarkerBody | None = None
+    tip_probe_m: np.ndarray | None = None
+    probe_path: ProbePath | None = None
+
+    @property
+    def bodies(self) -> tuple[MarkerBody, ...]:
+        return (self.hemisphere,) + ((self.probe,) if self.probe is not None else ())
+
+    def definitions(self) -> tuple[RigidBodyDefinition, ...]:
+        """The bodies' true definitions in strober order (hemisphere first, then the probe)."""
+        out, first = [], 0
+        for b in self.bodies:
+            out.append(b.definition(first))
+            first += len(b.markers_m)
+        return tuple(out)
+
+    @property
+    def n_markers(self) -> int:
+        return sum(len(b.markers_m) for b in self.bodies)
+
+
+def digitizing_scene(**kw) -> SimScene:
+    """The default scene plus the probe swivelling in a divot 2.3 m in front of the camera."""
+    probe, tip = probe_body()
+    path = kw.pop("probe_path", None) or pivoting_probe([0.05, -0.1, -2.3], tip)
+    return SimScene(probe=probe, tip_probe_m=tip, probe_path=path, **kw)
+
+
+@dataclass(frozen=True)
+class SimTrackerKnobs:
+    """Imperfections of the simulated tracker."""
+
+    noise_rms_m: float = 1e-4         # 3D RMS of the per-marker noise (0.1 mm, Certus order)
+    visibility_cone_deg: float = 60.0  # half-angle between LED normal and camera direction
+    dropout_prob: float = 0.0         # per marker and frame
+    clock_offset_s: float = 3.7       # tracker clock at lab time 0
+    clock_drift: float = 40e-6        # tracker clock rate − 1 (40 ppm fast)
+
+
+class SimTruth:
+    """Ground truth of a simulated tracker (tests and benchmarks only)."""
+
+    def __init__(self, tracker: SimulatedTracker) -> None:
+        self._t = tracker
+        self.scene = tracker.scene
+        self.knobs = tracker.knobs
+
+    def lab_time(self, frame_numbers: np.ndarray, rate_hz: float) -> np.ndarray:
+        """Lab time (SimClock seconds) of tracker frames."""
+        k = self.knobs
+        return (np.asarray(frame_numbers) / rate_hz - k.clock_offset_s) / (1.0 + k.clock_drift)
+
+    def T_OT_HS(self, t_lab: np.ndarray) -> np.ndarray:
+        return self._t._T_OT_HS(np.atleast_1d(t_lab))
+
+    def T_OT_probe(self, t_lab: np.ndarray) -> np.ndarray:
+        return self._t._T_OT_probe(np.atleast_1d(t_lab))
+
+
+class SimulatedTracker:
+    """``Tracker`` simulated from the robot's true state; ``rng`` drives noise and dropouts."""
+
+    def __init__(self, robot: RobotStateSource, clock: SimClock, *,
+                 scene: SimScene | None = None, knobs: SimTrackerKnobs | None = None,
+                 rng: np.random.Generator | None = None, model: RobotModel | None = None,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        self.robot = robot
+        self.clock = clock
+        self.scene = scene or SimScene()
+        self.knobs = knobs or SimTrackerKnobs()
+        self.rng = rng if rng is not None else np.random.default_rng()
+        self.model = model or m20ia()
+        self._sleep = sleep
+        self._state = "idle"
+        self._ts: TrackerSettings | None = None
+        self._next: int = 0
+        self._blackouts: list[tuple[float, float]] = []
+        self._lock = threading.Lock()
+        self.truth = SimTruth(self)
+
+    # --- knobs at run time ---
+    def blackout(self, duration_s: float, start_s: float | None = None) -> None:
+        """Hide every marker for ``duration_s`` of lab time from ``start_s`` (default: now)."""
+        t0 = self.clock.now() if start_s is None else start_s
+        with self._lock:
+            self._blackouts.append((t0, t0 + duration_s))
+
+    # --- Tracker ---
+    @property
+    def state(self) -> str:
+        return self._state
+
+    def _require(self, action: str, *allowed: str) -> None:
+        if self._state not in allowed:
+            raise TrackerStateError(f"cannot {action}: the simulated tracker is {self._state} "
+                                    f"(expected {' or '.join(allowed)})")
+
+    def configure(self, settings: TrackerSettings) -> None:
+        self._require("configure", "idle", "configured")
+        check_settings(settings)
+        self._ts = settings
+        self._state = "configured"
+
+    def start(self) -> None:
+        self._require("start", "configured")
+        self._next = math.ceil(self._device_time(self.clock.now()) * self._ts.frame_rate_hz)
+        self._state = "running"
+
+    def stop(self) -> None:
+        self._require("stop", "running")
+        self._state = "configured"
+
+    def close(self) -> None:
+        self._state = "closed"
+
+    def get_frames(self, timeout_s: float) -> list[TrackerFrame]:
+        self._require("get frames", "running")
+        rate = self._ts.frame_rate_hz
+        deadline = time.monotonic() + timeout_s
+        while True:
+            now_frame = math.floor(self._device_time(self.clock.now()) * rate)
+            if now_frame >= self._next:
+                break
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return []
+            wait = (self._next / rate - self._device_time(self.clock.now())) \
+                / (1.0 + self.knobs.clock_drift)
+            self._sleep(max(0.0, min(left, wait)))
+        numbers = np.arange(self._next, now_frame + 1)
+        self._next = now_frame + 1
+        return self._frames(numbers)
+
+    # --- the physics ---
+    def _device_time(self, t_lab: float) -> float:
+        return self.knobs.clock_offset_s + (1.0 + self.knobs.clock_drift) * t_lab
+
+    def _T_OT_HS(self, t_lab: np.ndarray) -> np.ndarray:
+        q = np.array([self.robot.true_joints_at(float(t)) for t in t_lab]).reshape(-1, 6)
+        return inv(self.scene.T_R_OT) @ fk(self.model, q) @ self.scene.T_EE_HS
+
+    def _T_OT_probe(self, t_lab: np.ndarray) -> np.ndarray:
+        if self.scene.probe_path is None:
+            return np.full((len(t_lab), 4, 4), np.nan)
+        return np.asarray(self.scene.probe_path(t_lab), float).reshape(-1, 4, 4)
+
+    def _frames(self, numbers: np.ndarray) -> list[TrackerFrame]:
+        ts, k = self._ts, self.knobs
+        t_lab = self.truth.lab_time(numbers, ts.frame_rate_hz)
+        poses = [self._T_OT_HS(t_lab)]
+        if self.scene.probe is not None:
+            poses.append(self._T_OT_probe(t_lab))
+        P, Nrm = [], []
+        for body, T in zip(self.scene.bodies, poses, strict=True):
+            P.append(np.einsum("nij,kj->nki", T[:, :3, :3], body.markers_m) + T[:, None, :3, 3])
+            Nrm.append(np.einsum("nij,kj->nki", T[:, :3, :3], body.normals))
+        P, Nrm = np.concatenate(P, axis=1), np.concatenate(Nrm, axis=1)
+        n, m_phys = P.shape[:2]
+        m = ts.n_markers
+        to_cam = -P / np.linalg.norm(P, axis=-1, keepdims=True)
+        seen = (np.einsum("nki,nki->nk", Nrm, to_cam) >= math.cos(math.radians(
+            k.visibility_cone_deg))) & (P[..., 2] < 0) & np.isfinite(P).all(-1)
+        if k.dropout_prob > 0:
+            seen &= self.rng.random((n, m_phys)) >= k.dropout_prob
+        with self._lock:
+            for a, b in self._blackouts:
+                seen[(t_lab >= a) & (t_lab < b)] = False
+        noisy = P + self.rng.normal(0.0, k.noise_rms_m / math.sqrt(3.0), P.shape)
+        X = np.full((n, m, 3), np.nan)
+        cut = min(m, m_phys)
+        X[:, :cut] = np.where(seen[:, :cut, None], noisy[:, :cut], np.nan)
+        missing = ~np.isfinite(X).all(-1)
+        flags = np.where(missing, MARKER_MISSING, 0).astype(np.uint8)
+        bodies = {}
+        for d in ts.rigid_bodies:
+            kk = len(d.markers_body_m)
+            fit = kabsch(d.markers_body_m, X[:, d.first_marker: d.first_marker + kk])
+            T = fit.T
+            T[fit.n_points < 3] = np.nan        # undetermined: the whole pose is NaN
+            bodies[d.name] = (T, fit.rms, fit.n_points)
+        t_host = time.monotonic()
+        frames = []
+        for i, num in enumerate(numbers):
+            bp = {name: RigidBodyPose(T[i], float(r[i]), int(c[i]))
+                  for name, (T, r, c) in bodies.items()}
+            frames.append(TrackerFrame(int(num), float(num) / ts.frame_rate_hz, t_host, X[i],
+                                       flags[i], bp, 0))
+        return frames
+
