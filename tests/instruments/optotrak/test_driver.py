@@ -32,14 +32,24 @@ def settings(body=None, **kw) -> TrackerSettings:
     return TrackerSettings(n_markers=6, rigid_bodies=(body,) if body else (), **kw)
 
 
-def frames_until(driver, n: int, timeout_s: float = 10.0):
-    """Collect frames until ``n`` have arrived (generous timeout)."""
+def frames_until(driver, n: int, timeout_s: float = 10.0, stop_at: int | None = None):
+    """Collect frames until ``n`` have arrived, or frame ``stop_at`` (generous timeout)."""
     out = []
     while len(out) < n:
         got = driver.get_frames(timeout_s)
         assert got, f"no frame within {timeout_s} s after {len(out)}"
         out += got
+        if stop_at is not None and any(f.frame_number == stop_at for f in got):
+            break
     return out
+
+
+def frame_number(driver, n: int, timeout_s: float = 10.0):
+    """Frames up to the one numbered ``n``; returns that frame."""
+    for f in frames_until(driver, 10**9, timeout_s, stop_at=n):
+        if f.frame_number == n:
+            return f
+    raise AssertionError(f"frame {n} not delivered")
 
 
 def test_setup_transcript(fake, make_driver, body):
@@ -77,7 +87,7 @@ def test_units_missing_markers_and_poses(fake, make_driver, body):
     d.start()
     fake.missing[1] = {0, 5}      # a loose marker and one of the body's
     fake.advance(1)
-    (f,) = frames_until(d, 1)
+    f = frame_number(d, 1)
     assert f.frame_number == 1 and f.t_device_s == pytest.approx(1 / 100.0)
     assert f.markers_m.shape == (6, 3)
     assert np.isnan(f.markers_m[[0, 5]]).all() and np.isfinite(f.markers_m[1:5]).all()
@@ -91,7 +101,7 @@ def test_units_missing_markers_and_poses(fake, make_driver, body):
 
     fake.missing[2] = {2, 3, 4}   # three of the four body markers: undetermined
     fake.advance(1)
-    (g,) = frames_until(d, 1)
+    g = frame_number(d, 2)
     assert np.isnan(g.bodies["probe"].T_OT_body).all()
     assert np.isnan(g.bodies["probe"].rms_error_m)
     assert g.bodies["probe"].n_markers_used == 1
@@ -101,15 +111,15 @@ def test_duplicate_latest_frames_are_dropped(fake, make_driver):
     d = make_driver()
     d.configure(settings())
     d.start()
-    got = []
-    for _ in range(5):
+    got = frames_until(d, 1)       # frame 0, the latest at activation
+    for k in range(1, 6):
         fake.advance(1)
-        got += frames_until(d, 1)
+        got += frames_until(d, 1, stop_at=k)
         # the reader keeps polling the same latest frame until the next advance
         polls = d.stats.polls
         while d.stats.polls < polls + 3:
             assert not d.get_frames(0.01)
-    assert [f.frame_number for f in got] == [1, 2, 3, 4, 5]
+    assert [f.frame_number for f in got] == [0, 1, 2, 3, 4, 5]
     assert d.stats.duplicates_dropped >= 15
     assert d.stats.frames_missed == 0
 
@@ -119,11 +129,12 @@ def test_overruns_and_gaps_are_reported(fake, make_driver):
     d.configure(settings())
     d.start()
     fake.frame_flags[1] = oapi.OPTO_BUFFER_OVERRUN_FLAG
+    frame_number(d, 0)
     fake.advance(1)
-    a = frames_until(d, 1)[0]
+    a = frame_number(d, 1)
     fake.frame_flags[5] = oapi.OPTO_FRAME_OVERRUN_FLAG
     fake.advance(4)                               # frames 2, 3, 4 never seen
-    b = frames_until(d, 1)[0]
+    b = frame_number(d, 5)
     assert a.frame_flags == FRAME_BUFFER_OVERRUN
     assert b.frame_number == 5 and b.frame_flags == FRAME_OVERRUN | FRAME_GAP_BEFORE
     assert d.stats.buffer_overruns == 1 and d.stats.frame_overruns == 1
@@ -186,7 +197,6 @@ def test_error_while_running_reaches_the_consumer_and_shutdown_is_complete(fake,
     d = make_driver()
     d.configure(settings())
     d.start()
-    fake.advance(1)
     frames_until(d, 1)
     fake.fail["DataGetLatest3D"] = (1107, "Data not available: link lost")
     with pytest.raises(OapiError, match="link lost"):
