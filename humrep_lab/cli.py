@@ -40,6 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     from humrep_lab.tui import cli as tui_cli
     from humrep_lab.verify import cli as verify_cli
     from humrep_lab.verify import report_cli
+    from instruments.optotrak import cli as tracker_cli
 
     parser = _Parser(prog="humrep", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"humrep_lab {__version__}")
@@ -56,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     tui_cli.register(sub)
     calibration_cli.register(sub)
     sim_cli.register(sub)
+    tracker_cli.register(sub)
     return parser
 
 
