@@ -19,11 +19,12 @@ import enum
 import threading
 import time
 import tomllib
+from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from instruments.optotrak import oapi as oapi_mod
 from instruments.optotrak.errors import (
@@ -47,6 +48,24 @@ from instruments.optotrak.interface import (
 from instruments.optotrak.limits import check_settings
 
 MM = 1e-3
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of the OAPI's scalar-first quaternions (..., 4)
+    ``(q0, qx, qy, qz)``, normalized here (the OAPI sends float32).
+
+    >>> np.round(quat_to_matrix(np.array([np.cos(0.25), 0, 0, np.sin(0.25)])), 6)[:2, :2]
+    array([[ 0.877583, -0.479426],
+           [ 0.479426,  0.877583]])
+    """
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z),
+                               2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z),
+                               2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x),
+                               1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 @dataclass(frozen=True)
@@ -141,7 +160,7 @@ class OptotrakTracker:
         self._frames: collections.deque[TrackerFrame] = collections.deque()
         self._cond = threading.Condition()
         self._halt = threading.Event()
-        self._reader: threading.Thread | None = None
+        self._reader: Future | None = None
         self._reader_error: BaseException | None = None
         self.shutdown_errors: list[str] = []
 
@@ -220,10 +239,9 @@ class OptotrakTracker:
         self._frames.clear()
         self._reader_error = None
         self._halt.clear()
-        self._reader = threading.Thread(target=self._read_loop, name="optotrak-reader",
-                                        daemon=True)
         self._state = TrackerState.RUNNING
-        self._reader.start()
+        # the read loop runs on the binding's worker thread: no thread switch per OAPI call
+        self._reader = self.oapi.run_job(self._read_loop)
 
     def stop(self) -> None:
         self._require("stop", TrackerState.RUNNING, TrackerState.FAULT)
@@ -242,7 +260,8 @@ class OptotrakTracker:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
-                self._cond.wait(left)
+                self._cond.wait(min(left, 0.05))
+                self._watchdog()
             out = list(self._frames)
             self._frames.clear()
         if not out and self._reader_error is not None:
@@ -279,7 +298,7 @@ class OptotrakTracker:
     # --- status ---
     def status(self) -> dict[str, object]:
         """The device's own status (``OptotrakGetStatus``) plus our state and counters."""
-        self._require("read the status", TrackerState.CONFIGURED, TrackerState.RUNNING)
+        self._require("read the status", TrackerState.CONFIGURED)
         st = self._guard(self.oapi.get_status)
         flags = int(st["flags"])
         certus = (flags & (oapi_mod.OPTOTRAK_3020_FLAG | oapi_mod.OPTOTRAK_CERTUS_FLAG)) \
@@ -288,10 +307,25 @@ class OptotrakTracker:
                 "stats": {k: v for k, v in vars(self.stats).items() if k != "notes"}}
 
     # --- the reader ---
+    def _watchdog(self) -> None:
+        """Turn a data call stuck past its timeout into the reader's error."""
+        try:
+            self.oapi.check_watchdog()
+        except OapiTimeout as exc:
+            if self._reader_error is None:
+                self._reader_error = OapiTimeout(
+                    f"no frame from the Optotrak: {exc} (camera file "
+                    f"{self.settings.camera_file!r})", function=exc.function)
+
     def _stop_reader(self) -> None:
         self._halt.set()
         if self._reader is not None:
-            self._reader.join(self.settings.call_timeout_s + 1.0)
+            try:
+                self._reader.result(self.settings.call_timeout_s + 1.0)
+            except FutureTimeout:
+                self._watchdog()         # stuck in a call: mark the library as stuck
+            except BaseException:        # the loop's own errors are in _reader_error
+                pass
             self._reader = None
 
     def _read_loop(self) -> None:
@@ -305,9 +339,10 @@ class OptotrakTracker:
         try:
             while not self._halt.is_set():
                 if bodies:
-                    f = self.oapi.data_get_latest_transforms2(len(bodies), ts.n_markers)
+                    f = self.oapi.data_get_latest_transforms2(len(bodies), ts.n_markers,
+                                                              unless_frame=last)
                 else:
-                    f = self.oapi.data_get_latest_3d(ts.n_markers)
+                    f = self.oapi.data_get_latest_3d(ts.n_markers, unless_frame=last)
                 t_host = time.monotonic()
                 self.stats.polls += 1
                 if last is not None and f.frame_number == last:
@@ -331,7 +366,6 @@ class OptotrakTracker:
                     self._cond.notify_all()
                 self.stats.frames += 1
                 last = f.frame_number
-                self._halt.wait(pause)
         except OapiTimeout as exc:
             self._fail(OapiTimeout(
                 f"no frame from the Optotrak: {exc} (camera file "
@@ -361,23 +395,23 @@ class OptotrakTracker:
         markers = np.where(missing[:, None], np.nan, xyz * MM)
         mflags = np.where(missing, MARKER_MISSING, 0).astype(np.uint8)
         poses: dict[str, RigidBodyPose] = {}
-        if f.rigid is not None:
-            for body, rec in zip(ts.rigid_bodies, f.rigid, strict=False):
+        if f.rigid is not None and len(ts.rigid_bodies):
+            rec = f.rigid
+            q = rec["q"].astype(np.float64)
+            t = rec["t"].astype(np.float64)
+            bad = ((rec["flags"] & oapi_mod.OPTOTRAK_UNDETERMINED_FLAG) != 0) \
+                | (q < oapi_mod.MAX_NEGATIVE).any(1) | (t < oapi_mod.MAX_NEGATIVE).any(1)
+            T = np.zeros((len(rec), 4, 4))
+            T[:, :3, :3] = quat_to_matrix(np.where(bad[:, None], 1.0, q))
+            T[:, :3, 3] = t * MM
+            T[:, 3, 3] = 1.0
+            T[bad] = np.nan
+            err = rec["QuaternionError"].astype(np.float64)
+            rms = np.where(bad | (err < oapi_mod.MAX_NEGATIVE), np.nan, err * MM)
+            for i, body in enumerate(ts.rigid_bodies[: len(rec)]):
                 k = len(body.markers_body_m)
                 used = int(k - missing[body.first_marker: body.first_marker + k].sum())
-                T = np.full((4, 4), np.nan)
-                rms = float("nan")
-                bad = (int(rec["flags"]) & oapi_mod.OPTOTRAK_UNDETERMINED_FLAG
-                       or (rec["q"] < oapi_mod.MAX_NEGATIVE).any()
-                       or (rec["t"] < oapi_mod.MAX_NEGATIVE).any())
-                if not bad:
-                    q0, qx, qy, qz = (float(v) for v in rec["q"])
-                    T = np.eye(4)
-                    T[:3, :3] = Rotation.from_quat([qx, qy, qz, q0]).as_matrix()
-                    T[:3, 3] = rec["t"].astype(np.float64) * MM
-                    if rec["QuaternionError"] > oapi_mod.MAX_NEGATIVE:
-                        rms = float(rec["QuaternionError"]) * MM
-                poses[body.name] = RigidBodyPose(T, rms, used)
+                poses[body.name] = RigidBodyPose(T[i], float(rms[i]), used)
         return TrackerFrame(frame_number=int(f.frame_number),
                             t_device_s=f.frame_number / ts.frame_rate_hz, t_host_s=t_host,
                             markers_m=markers, marker_flags=mflags, bodies=poses,

@@ -23,6 +23,7 @@ import ctypes as C
 import queue
 import sys
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -215,6 +216,8 @@ class Oapi:
         self.timeout_s = float(timeout_s)
         self._jobs: queue.SimpleQueue = queue.SimpleQueue()
         self._stuck: str | None = None
+        self._inline: tuple[str, str, float, float] | None = None
+        self._bufs: tuple | None = None
         self._closed = False
         self._thread = threading.Thread(target=self._work, name="oapi-calls", daemon=True)
         self._thread.start()
@@ -230,7 +233,7 @@ class Oapi:
                 continue
             try:
                 fut.set_result(fn(*args))
-            except BaseException as exc:  # pragma: no cover - ctypes raises only on bad args
+            except BaseException as exc:
                 fut.set_exception(exc)
 
     def _run(self, name: str, args: tuple, attempting: str, timeout_s: float | None) -> int:
@@ -241,17 +244,46 @@ class Oapi:
                               "an earlier call; restart the program and power-cycle the SCU",
                               function=name)
         fn: Callable[..., int] = getattr(self._table, name)
+        limit = self.timeout_s if timeout_s is None else timeout_s
+        if threading.current_thread() is self._thread:
+            # inside a job on the worker (the driver's read loop): call directly, and let
+            # :meth:`check_watchdog` time the call from another thread
+            self._inline = (name, attempting, time.monotonic(), limit)
+            try:
+                return int(fn(*args))
+            finally:
+                self._inline = None
         fut: Future = Future()
         self._jobs.put((fn, args, fut))
-        limit = self.timeout_s if timeout_s is None else timeout_s
         try:
             return int(fut.result(timeout=limit))
         except TimeoutError:
             self._stuck = name
-            raise OapiTimeout(
-                f"{attempting}: {name}() did not return within {limit:g} s (a camera file that "
-                "does not match the system hangs the OAPI silently: check the camera file, the "
-                "link cable and that the SCU finished booting)", function=name) from None
+            raise self._timeout(name, attempting, limit) from None
+
+    @staticmethod
+    def _timeout(name: str, attempting: str, limit: float) -> OapiTimeout:
+        return OapiTimeout(
+            f"{attempting}: {name}() did not return within {limit:g} s (a camera file that "
+            "does not match the system hangs the OAPI silently: check the camera file, the "
+            "link cable and that the SCU finished booting)", function=name)
+
+    def run_job(self, job: Callable[[], Any]) -> Future:
+        """Run ``job()`` on the worker thread (a loop of OAPI calls without a thread switch per
+        call: its calls run inline, timed by :meth:`check_watchdog`)."""
+        if self._closed:
+            raise OapiError("the OAPI binding is closed")
+        fut: Future = Future()
+        self._jobs.put((job, (), fut))
+        return fut
+
+    def check_watchdog(self) -> None:
+        """Raise :class:`OapiTimeout` if an inline call has run past its limit (and mark the
+        library as stuck); call it from a thread other than the worker."""
+        cur = self._inline
+        if cur is not None and time.monotonic() - cur[2] > cur[3]:
+            self._stuck = cur[0]
+            raise self._timeout(cur[0], cur[1], cur[3])
 
     def call(self, name: str, *args: Any, attempting: str, timeout_s: float | None = None) -> None:
         """Call ``name``; raise :class:`OapiError` with the OAPI's text unless it returns 0."""
@@ -377,23 +409,37 @@ class Oapi:
         out["flags"] = int(ints["flags"].value) & 0xFFFFFFFF
         return out
 
-    def data_get_latest_3d(self, n_markers: int, timeout_s: float | None = None) -> Frame3D:
-        frame, elems, flags = C.c_uint(), C.c_uint(), C.c_uint()
-        pos = (Position3d * max(n_markers, 1))()
+    def _buffers(self, n_bodies: int, n_markers: int) -> tuple:
+        """Reused output buffers of the data calls (one set per shape)."""
+        key = (n_bodies, n_markers)
+        if self._bufs is None or self._bufs[0] != key:
+            self._bufs = (key, C.c_uint(), C.c_uint(), C.c_uint(),
+                          (OptotrakRigid * max(n_bodies, 1))(),
+                          (Position3d * max(n_markers, 1))())
+        return self._bufs[1:]
+
+    def data_get_latest_3d(self, n_markers: int, timeout_s: float | None = None,
+                           unless_frame: int | None = None) -> Frame3D:
+        """The latest frame; when it is ``unless_frame`` (a duplicate), its data are not
+        copied out (``positions_mm`` is empty)."""
+        frame, elems, flags, _, pos = self._buffers(0, n_markers)
         self.call("DataGetLatest3D", C.byref(frame), C.byref(elems), C.byref(flags), pos,
                   timeout_s=timeout_s, attempting="reading the latest 3D frame")
+        if frame.value == unless_frame:
+            return Frame3D(frame.value, elems.value, flags.value, np.empty((0, 3), np.float32))
         xyz = np.frombuffer(pos, dtype=np.float32).reshape(-1, 3)[:n_markers].copy()
         return Frame3D(frame.value, elems.value, flags.value, xyz)
 
     def data_get_latest_transforms2(self, n_bodies: int, n_markers: int,
-                                    timeout_s: float | None = None) -> Frame3D:
-        frame, elems, flags = C.c_uint(), C.c_uint(), C.c_uint()
-        rigid = (OptotrakRigid * max(n_bodies, 1))()
-        pos = (Position3d * max(n_markers, 1))()
+                                    timeout_s: float | None = None,
+                                    unless_frame: int | None = None) -> Frame3D:
+        """The latest 6D and 3D frame (see :meth:`data_get_latest_3d` for ``unless_frame``)."""
+        frame, elems, flags, rigid, pos = self._buffers(n_bodies, n_markers)
         self.call("DataGetLatestTransforms2", C.byref(frame), C.byref(elems), C.byref(flags),
                   rigid, pos, timeout_s=timeout_s,
                   attempting="reading the latest 6D/3D frame")
+        if frame.value == unless_frame:
+            return Frame3D(frame.value, elems.value, flags.value, np.empty((0, 3), np.float32))
         xyz = np.frombuffer(pos, dtype=np.float32).reshape(-1, 3)[:n_markers].copy()
         rec = np.frombuffer(rigid, dtype=RIGID_DTYPE)[:n_bodies].copy()
         return Frame3D(frame.value, elems.value, flags.value, xyz, rec)
-

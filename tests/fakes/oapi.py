@@ -22,7 +22,6 @@ from types import SimpleNamespace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from humrep_lab.geometry.fits import kabsch
 from instruments.optotrak import oapi
 
 ERR_STATE = 1001
@@ -52,6 +51,8 @@ class FakeOapi:
         self.hang: set[str] = set()
         self.frame_times: dict[int, float] = {}    # frame -> time.monotonic() it became latest
         self._error_text = ""
+        self._cache3d: tuple | None = None
+        self._cache6d: tuple | None = None
         self._lock = threading.Lock()
         self._release = threading.Event()
         self._rt: tuple[float, float] | None = None  # (t0 monotonic, rate) in real-time mode
@@ -273,11 +274,19 @@ class FakeOapi:
         return None, self._current_frame()
 
     def _write_3d(self, frame: int, pos) -> np.ndarray:
-        xyz = self._markers(frame)
-        out = np.where(np.isfinite(xyz), xyz, oapi.BAD_FLOAT).astype(np.float32)
+        xyz, out = self._frame_3d(frame)
         if len(out):
             C.memmove(pos, out.ctypes.data, out.nbytes)
         return xyz
+
+    def _frame_3d(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
+        """A frame's markers (mm, NaN) and their OAPI form, computed once per frame (a device
+        answers repeated polls of one frame with the same data)."""
+        if self._cache3d is None or self._cache3d[0] != frame:
+            xyz = self._markers(frame)
+            out = np.where(np.isfinite(xyz), xyz, oapi.BAD_FLOAT).astype(np.float32)
+            self._cache3d = (frame, xyz, out)
+        return self._cache3d[1], self._cache3d[2]
 
     def _latest3d(self, pframe, pelems, pflags, pos) -> int:
         rc, frame = self._data_common("DataGetLatest3D")
@@ -293,28 +302,36 @@ class FakeOapi:
         if rc is not None:
             return rc
         xyz = self._write_3d(frame, pos)
-        recs = np.zeros(len(self.rigid), dtype=oapi.RIGID_DTYPE)
-        for i, rid in enumerate(sorted(self.rigid)):
-            start, body_mm = self.rigid[rid]
-            Q = xyz[start - 1: start - 1 + len(body_mm)]
-            recs[i]["RigidId"] = rid
-            fit = kabsch(body_mm, Q) if len(Q) == len(body_mm) else None
-            if fit is None or fit.n_points < 3:
-                recs[i]["flags"] = oapi.OPTOTRAK_UNDETERMINED_FLAG
-                recs[i]["q"] = oapi.BAD_FLOAT
-                recs[i]["t"] = oapi.BAD_FLOAT
-                recs[i]["QuaternionError"] = oapi.BAD_FLOAT
-                continue
-            x, y, z, w = Rotation.from_matrix(fit.R).as_quat()
-            recs[i]["q"] = (w, x, y, z)
-            recs[i]["t"] = fit.t
-            recs[i]["QuaternionError"] = fit.rms
-            recs[i]["flags"] = oapi.OPTOTRAK_QUATERN_RIGID_FLAG
+        if self._cache6d is None or self._cache6d[0] != frame:
+            self._cache6d = (frame, self._solve_rigid(xyz))
+        recs = self._cache6d[1]
         if len(recs):
             C.memmove(prigid, recs.ctypes.data, recs.nbytes)
         pframe[0], pelems[0] = frame, len(self.rigid)
         pflags[0] = self.frame_flags.get(frame, 0)
         return 0
+
+    def _solve_rigid(self, xyz: np.ndarray) -> np.ndarray:
+        """Rigid-on-host: each added body's coordinates fitted onto the frame's markers."""
+        recs = np.zeros(len(self.rigid), dtype=oapi.RIGID_DTYPE)
+        for i, rid in enumerate(sorted(self.rigid)):
+            start, body_mm = self.rigid[rid]
+            Q = xyz[start - 1: start - 1 + len(body_mm)]
+            recs[i]["RigidId"] = rid
+            fit = _fit(body_mm, Q) if len(Q) == len(body_mm) else None
+            if fit is None:
+                recs[i]["flags"] = oapi.OPTOTRAK_UNDETERMINED_FLAG
+                recs[i]["q"] = oapi.BAD_FLOAT
+                recs[i]["t"] = oapi.BAD_FLOAT
+                recs[i]["QuaternionError"] = oapi.BAD_FLOAT
+                continue
+            R, t, rms = fit
+            x, y, z, w = Rotation.from_matrix(R).as_quat()
+            recs[i]["q"] = (w, x, y, z)
+            recs[i]["t"] = t
+            recs[i]["QuaternionError"] = rms
+            recs[i]["flags"] = oapi.OPTOTRAK_QUATERN_RIGID_FLAG
+        return recs
 
     def _error_string(self, buf, size) -> int:
         self.calls.append(("OptotrakGetErrorString", ()))
@@ -323,6 +340,21 @@ class FakeOapi:
         data = self._error_text.encode()[: size - 1] + b"\0"
         C.memmove(buf, data, len(data))
         return 0
+
+
+def _fit(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Least-squares rigid fit Q ≈ R P + t over the rows finite in Q (None if < 3)."""
+    ok = np.isfinite(Q).all(axis=1)
+    if ok.sum() < 3:
+        return None
+    P, Q = P[ok], Q[ok]
+    pc, qc = P.mean(0), Q.mean(0)
+    U, _, Vt = np.linalg.svd((Q - qc).T @ (P - pc))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    R = U @ D @ Vt
+    t = qc - R @ pc
+    rms = float(np.sqrt(np.mean(np.sum((P @ R.T + t - Q) ** 2, axis=1))))
+    return R, t, rms
 
 
 def _decode(a: object) -> object:
