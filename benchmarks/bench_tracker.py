@@ -96,7 +96,7 @@ def bench_sim(rate: float, seconds: float, name: str) -> None:
     settings, _ = scene_settings(rate)
     clock = SimClock()
     sim = SimulatedTracker(SwayingRobot(), clock, scene=digitizing_scene(),
-                           rng=np.random.default_rng(0))
+                           rng=np.random.default_rng(0), rate_limit=False)
     sim.configure(settings)
     sim.start()
 

@@ -215,7 +215,7 @@ class SimulatedTracker:
     def __init__(self, robot: RobotStateSource, clock: SimClock, *,
                  scene: SimScene | None = None, knobs: SimTrackerKnobs | None = None,
                  rng: np.random.Generator | None = None, model: RobotModel | None = None,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+                 sleep: Callable[[float], None] = time.sleep, rate_limit: bool = True) -> None:
         self.robot = robot
         self.clock = clock
         self.scene = scene or SimScene()
@@ -223,6 +223,7 @@ class SimulatedTracker:
         self.rng = rng if rng is not None else np.random.default_rng()
         self.model = model or m20ia()
         self._sleep = sleep
+        self._rate_limit = rate_limit   # False only for headroom benchmarks
         self._state = "idle"
         self._ts: TrackerSettings | None = None
         self._next: int = 0
@@ -249,7 +250,7 @@ class SimulatedTracker:
 
     def configure(self, settings: TrackerSettings) -> None:
         self._require("configure", "idle", "configured")
-        check_settings(settings)
+        check_settings(settings, rate_limit=self._rate_limit)
         self._ts = settings
         self._state = "configured"
 

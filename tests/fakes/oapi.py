@@ -282,11 +282,18 @@ class FakeOapi:
     def _frame_3d(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         """A frame's markers (mm, NaN) and their OAPI form, computed once per frame (a device
         answers repeated polls of one frame with the same data)."""
-        if self._cache3d is None or self._cache3d[0] != frame:
+        key = self._key(frame)
+        if self._cache3d is None or self._cache3d[0] != key:
             xyz = self._markers(frame)
             out = np.where(np.isfinite(xyz), xyz, oapi.BAD_FLOAT).astype(np.float32)
-            self._cache3d = (frame, xyz, out)
+            self._cache3d = (key, xyz, out)
         return self._cache3d[1], self._cache3d[2]
+
+    def _key(self, frame: int) -> tuple:
+        """Frames with the same content share one cache entry (static markers, no schedule)."""
+        static = not callable(self._positions) and frame not in self.missing
+        return ("static" if static else frame, frozenset(self.missing_always),
+                tuple(sorted(self.rigid)))
 
     def _latest3d(self, pframe, pelems, pflags, pos) -> int:
         rc, frame = self._data_common("DataGetLatest3D")
@@ -302,8 +309,8 @@ class FakeOapi:
         if rc is not None:
             return rc
         xyz = self._write_3d(frame, pos)
-        if self._cache6d is None or self._cache6d[0] != frame:
-            self._cache6d = (frame, self._solve_rigid(xyz))
+        if self._cache6d is None or self._cache6d[0] != self._key(frame):
+            self._cache6d = (self._key(frame), self._solve_rigid(xyz))
         recs = self._cache6d[1]
         if len(recs):
             C.memmove(prigid, recs.ctypes.data, recs.nbytes)
