@@ -20,7 +20,8 @@ HEAVY = ("numpy", "scipy", "pandas", "pyarrow", "numba", "matplotlib", "ezc3d", 
 STAGE_CLIS = ("humrep_lab.cli", "humrep_lab.robot.cli", "humrep_lab.motion.cli",
               "humrep_lab.mapping.cli", "humrep_lab.program.cli", "humrep_lab.verify.cli",
               "humrep_lab.verify.report_cli", "humrep_lab.demo", "humrep_lab.motion.settings",
-              "humrep_lab.session.cli", "humrep_lab.tui.cli", "humrep_lab.calibration.cli")
+              "humrep_lab.session.cli", "humrep_lab.tui.cli", "humrep_lab.calibration.cli",
+              "instruments.optotrak.cli")
 # command lines parsed (not run): every command and the options whose types run at parse time
 ARGVS = (
     ["map", "t.parquet", "--out", "o", "--toolframes", "36", "--pos-tol-mm", "1"],
@@ -38,6 +39,9 @@ ARGVS = (
     ["demo", "--toolframes", "3"],
     ["calibrate", "frames", "--sim", "--out", "o", "--joint-offsets", "2,3"],
     ["calibrate", "humerus", "--points", "p.csv", "--out", "o", "--mapping", "m.json"],
+    ["tracker", "status", "--sim", "--rate", "200"],
+    ["tracker", "capture", "--seconds", "2", "--out", "c.parquet", "--rig", "a.rig"],
+    ["tracker", "pivot", "--out", "p.json", "--threshold-mm", "0.3"],
 )
 
 
