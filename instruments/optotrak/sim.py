@@ -340,3 +340,12 @@ class SimulatedTracker:
                                        flags[i], bp, 0))
         return frames
 
+
+
+def lab_tracker_factory(clock: SimClock, robot: RobotStateSource, *,
+                        scene: SimScene | None = None, knobs: SimTrackerKnobs | None = None,
+                        seed: int | None = None) -> SimulatedTracker:
+    """The simulated tracker for ``SimLab(tracker_factory=...)`` (instruments/simlab.py): the
+    lab's clock and the simulated controller's true joints."""
+    return SimulatedTracker(robot, clock, scene=scene or digitizing_scene(), knobs=knobs,
+                            rng=np.random.default_rng(seed))

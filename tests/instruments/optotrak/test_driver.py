@@ -16,8 +16,10 @@ from instruments.optotrak.errors import (
 )
 from instruments.optotrak.interface import (
     FRAME_BUFFER_OVERRUN,
+    FRAME_DATA_MISSED,
     FRAME_GAP_BEFORE,
     FRAME_OVERRUN,
+    FRAME_TOOL_CONFIG_CHANGED,
     MARKER_MISSING,
     Tracker,
     TrackerSettings,
@@ -135,6 +137,11 @@ def test_overruns_and_gaps_are_reported(fake, make_driver):
     fake.frame_flags[5] = oapi.OPTO_FRAME_OVERRUN_FLAG
     fake.advance(4)                               # frames 2, 3, 4 never seen
     b = frame_number(d, 5)
+    fake.frame_flags[6] = oapi.OPTO_TOOL_CONFIG_CHANGED_FLAG | oapi.OPTO_FRAME_DATA_MISSED_FLAG
+    fake.advance(1)
+    c = frame_number(d, 6)
+    assert c.frame_flags == FRAME_TOOL_CONFIG_CHANGED | FRAME_DATA_MISSED
+    assert d.stats.tool_config_changes == 1 and d.stats.data_missed == 1
     assert a.frame_flags == FRAME_BUFFER_OVERRUN
     assert b.frame_number == 5 and b.frame_flags == FRAME_OVERRUN | FRAME_GAP_BEFORE
     assert d.stats.buffer_overruns == 1 and d.stats.frame_overruns == 1
@@ -178,6 +185,20 @@ def test_status(fake, make_driver):
     st = d.status()
     assert st["certus"] is True and st["markers"] == 6 and st["frame_hz"] == 150.0
     assert st["state"] == "configured"
+    d.start()
+    with pytest.raises(TrackerStateError, match="cannot read the status: the tracker is running"):
+        d.status()
+
+
+def test_settings_from_toml(tmp_path):
+    from instruments.optotrak.driver import OptotrakDriverSettings
+
+    p = tmp_path / "lab.toml"
+    p.write_text('[optotrak]\nlibrary = "/opt/liboapi.so"\nstrober_ports = [7, 4, 0, 0]\n'
+                 'camera_file = "aligned"\n')
+    s = OptotrakDriverSettings.from_toml(p)
+    assert s.library == "/opt/liboapi.so" and s.strober_ports == (7, 4, 0, 0)
+    assert s.camera_file == "aligned" and s.call_timeout_s == 5.0
 
 
 def test_error_during_setup_faults_and_close_still_shuts_down(fake, make_driver):

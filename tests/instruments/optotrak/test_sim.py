@@ -153,3 +153,12 @@ def test_without_a_probe_only_the_hemisphere():
     f = run(sim, clock, 0.1)[-1]
     assert scene.n_markers == 7 and f.markers_m.shape == (7, 3) and set(f.bodies) == {
         "hemisphere"}
+
+
+def test_the_lab_factory_takes_clock_then_robot():
+    from instruments.optotrak.interface import Tracker
+    from instruments.optotrak.sim import lab_tracker_factory
+
+    clock = ManualClock(t=1.0)
+    t = lab_tracker_factory(clock, SwayingRobot(), seed=1)
+    assert isinstance(t, Tracker) and t.clock is clock and t.scene.probe is not None
