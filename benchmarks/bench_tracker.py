@@ -9,7 +9,10 @@ and the simulated tracker (FK of the robot, visibility, noise, fits). A consumer
 goal 0), latency from the moment a frame exists to the consumer holding it (p50/p99/max, ms),
 and CPU (process CPU seconds per wall second: 1.0 = one core; includes the fake's own work).
 
-Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 60] [--cases driver,sim]``.
+The driver reads with ``DataGetNext…`` (frames in order from the device buffer, ~6 MB) unless
+the ``latest`` cases are asked for (polling ``DataGetLatest…``).
+
+Run: ``.venv/bin/python benchmarks/bench_tracker.py [--seconds 60] [--cases driver,sim,latest]``.
 """
 
 from __future__ import annotations
@@ -73,22 +76,29 @@ def scene_settings(rate: float) -> tuple[TrackerSettings, np.ndarray]:
                            rigid_bodies=defs), mm
 
 
-def bench_driver(rate: float, seconds: float, name: str) -> None:
+def bench_driver(rate: float, seconds: float, name: str, mode: str = "next") -> None:
     settings, mm = scene_settings(rate)
     fake = FakeOapi(mm, realtime=True)
+    # the SCU's ~6 MB buffer at MOTOM's 3 sensors × 8 B per marker and frame
+    fake.buffer_frames = int(6e6 // (settings.n_markers * 3 * 8))
     drv = OptotrakTracker(oapi.Oapi(fake.table, timeout_s=5.0),
-                          OptotrakDriverSettings(settle_s=0.0, check_rate_limit=False))
+                          OptotrakDriverSettings(settle_s=0.0, check_rate_limit=False,
+                                                 read_mode=mode))
     try:
         drv.configure(settings)
         drv.start()
         res = consume(drv, seconds, fake.frame_time)
+        res["frames_produced"] = fake._current_frame() + 1
+        res["backlog_frames_at_end"] = res["frames_produced"] - res["frames"] \
+            - drv.stats.frames_missed
         stats = drv.stats
         drv.stop()
     finally:
         drv.close()
         fake.release()
-    emit(name, settings.n_markers, seconds, rate_hz=round(rate, 1), **res,
-         driver_frames_missed=stats.frames_missed, duplicates_dropped=stats.duplicates_dropped,
+    emit(name, settings.n_markers, seconds, rate_hz=round(rate, 1), read_mode=mode,
+         buffer_frames=fake.buffer_frames, **res, driver_frames_missed=stats.frames_missed,
+         buffer_overruns=stats.buffer_overruns, duplicates_dropped=stats.duplicates_dropped,
          polls=stats.polls, consumer_dropped=stats.consumer_dropped, machine=machine())
 
 
@@ -118,6 +128,9 @@ def main() -> None:
     if "driver" in cases:
         bench_driver(top, args.seconds, "tracker_driver_fake_oapi_max_rate")
         bench_driver(10 * top, args.seconds, "tracker_driver_fake_oapi_10x")
+    if "latest" in cases:
+        bench_driver(top, args.seconds, "tracker_driver_latest_max_rate", mode="latest")
+        bench_driver(10 * top, args.seconds, "tracker_driver_latest_10x", mode="latest")
     if "sim" in cases:
         bench_sim(top, args.seconds, "tracker_sim_max_rate")
         bench_sim(10 * top, args.seconds, "tracker_sim_10x")

@@ -4,10 +4,12 @@ Every device call goes through the binding (:class:`instruments.optotrak.oapi.Oa
 replace only the function table (``tests/fakes/oapi.py``). The set-up follows NDI's samples
 (``../shared/reference/instruments/optotrak-oapi.md`` §1): discover, load and initialize the
 system, processing flags (convert and rigid on host), camera parameters, strober port table,
-``OptotrakSetupCollection``, rigid bodies, activate markers. While running, one reader thread
-polls ``DataGetLatestTransforms2`` (``DataGetLatest3D`` without rigid bodies), drops the
-duplicate "latest" frames by frame number, counts skipped frame numbers and the device's overrun
-flags, converts mm → m and ``BAD_FLOAT`` → NaN, and queues frames for :meth:`get_frames`.
+``OptotrakSetupCollection``, rigid bodies, activate markers. While running, one read loop (on
+the binding's worker thread) reads ``DataGetNextTransforms2`` (``…3D`` without rigid bodies:
+frames in order from the device buffer, so a late host falls behind instead of losing frames)
+or, with ``read_mode="latest"``, polls ``DataGetLatest…``; it drops duplicate frames by frame
+number, counts skipped frame numbers and the device's overrun flags, converts mm → m and
+``BAD_FLOAT`` → NaN, and queues frames for :meth:`get_frames`.
 :meth:`close` runs the whole shutdown (deactivate, stop collection, shut the system down) from any
 state, also after an error.
 """
@@ -84,7 +86,9 @@ class OptotrakDriverSettings:
     call_timeout_s: float = 5.0          # every OAPI call
     system_timeout_s: float = 60.0       # discovery, load and initialize
     settle_s: float = 1.0                # NDI's waits after loading the system / activating
-    poll_fraction: float = 0.25          # poll again after this fraction of a frame period
+    read_mode: str = "next"              # "next": DataGetNext* drains frames in order (no gaps
+                                         # while the device buffer lasts); "latest": newest only
+    poll_fraction: float = 0.25          # "latest": poll again after this fraction of a period
     queue_seconds: float = 60.0          # frames kept for a slow consumer before dropping oldest
     rigid_min_markers: int = 3
     rigid_max_angle_deg: int = 60
@@ -93,6 +97,11 @@ class OptotrakDriverSettings:
     rigid_max_3d_rms_mm: float = 1.0
     rigid_max_sensor_rms: float = 1.0
     check_rate_limit: bool = True        # False only for headroom benchmarks on a fake OAPI
+
+    def __post_init__(self) -> None:
+        if self.read_mode not in ("next", "latest"):
+            raise TrackerConfigError(f"read_mode = {self.read_mode!r}: expected 'next' or "
+                                     "'latest'")
 
     @classmethod
     def from_toml(cls, path: str | Path) -> OptotrakDriverSettings:
@@ -335,14 +344,17 @@ class OptotrakTracker:
         pause = period * self.settings.poll_fraction
         bodies = ts.rigid_bodies
         maxlen = max(1000, int(ts.frame_rate_hz * self.settings.queue_seconds))
+        if self.settings.read_mode == "next":
+            read6, read3 = self.oapi.data_get_next_transforms2, self.oapi.data_get_next_3d
+        else:
+            read6, read3 = self.oapi.data_get_latest_transforms2, self.oapi.data_get_latest_3d
         last: int | None = None
         try:
             while not self._halt.is_set():
                 if bodies:
-                    f = self.oapi.data_get_latest_transforms2(len(bodies), ts.n_markers,
-                                                              unless_frame=last)
+                    f = read6(len(bodies), ts.n_markers, unless_frame=last)
                 else:
-                    f = self.oapi.data_get_latest_3d(ts.n_markers, unless_frame=last)
+                    f = read3(ts.n_markers, unless_frame=last)
                 t_host = time.monotonic()
                 self.stats.polls += 1
                 if last is not None and f.frame_number == last:

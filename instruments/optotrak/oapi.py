@@ -147,6 +147,10 @@ PROTOTYPES: dict[str, tuple[Any, tuple[Any, ...]]] = {
     "DataGetLatest3D": (C.c_int, (_puint, _puint, _puint, C.POINTER(Position3d))),
     "DataGetLatestTransforms2": (C.c_int, (_puint, _puint, _puint, C.POINTER(OptotrakRigid),
                                            C.POINTER(Position3d))),
+    # the "Next" family waits for the frame after the last one delivered (no duplicates)
+    "DataGetNext3D": (C.c_int, (_puint, _puint, _puint, C.POINTER(Position3d))),
+    "DataGetNextTransforms2": (C.c_int, (_puint, _puint, _puint, C.POINTER(OptotrakRigid),
+                                         C.POINTER(Position3d))),
     "OptotrakGetErrorString": (C.c_int, (C.POINTER(C.c_char), C.c_int)),  # a writable buffer
 }
 
@@ -422,24 +426,37 @@ class Oapi:
                            unless_frame: int | None = None) -> Frame3D:
         """The latest frame; when it is ``unless_frame`` (a duplicate), its data are not
         copied out (``positions_mm`` is empty)."""
-        frame, elems, flags, _, pos = self._buffers(0, n_markers)
-        self.call("DataGetLatest3D", C.byref(frame), C.byref(elems), C.byref(flags), pos,
-                  timeout_s=timeout_s, attempting="reading the latest 3D frame")
-        if frame.value == unless_frame:
-            return Frame3D(frame.value, elems.value, flags.value, np.empty((0, 3), np.float32))
-        xyz = np.frombuffer(pos, dtype=np.float32).reshape(-1, 3)[:n_markers].copy()
-        return Frame3D(frame.value, elems.value, flags.value, xyz)
+        return self._data("DataGetLatest3D", 0, n_markers, timeout_s, unless_frame)
 
     def data_get_latest_transforms2(self, n_bodies: int, n_markers: int,
                                     timeout_s: float | None = None,
                                     unless_frame: int | None = None) -> Frame3D:
         """The latest 6D and 3D frame (see :meth:`data_get_latest_3d` for ``unless_frame``)."""
-        frame, elems, flags, rigid, pos = self._buffers(n_bodies, n_markers)
-        self.call("DataGetLatestTransforms2", C.byref(frame), C.byref(elems), C.byref(flags),
-                  rigid, pos, timeout_s=timeout_s,
-                  attempting="reading the latest 6D/3D frame")
+        return self._data("DataGetLatestTransforms2", n_bodies, n_markers, timeout_s,
+                          unless_frame)
+
+    def data_get_next_3d(self, n_markers: int, timeout_s: float | None = None,
+                         unless_frame: int | None = None) -> Frame3D:
+        """The frame after the last one delivered (waits for it)."""
+        return self._data("DataGetNext3D", 0, n_markers, timeout_s, unless_frame)
+
+    def data_get_next_transforms2(self, n_bodies: int, n_markers: int,
+                                  timeout_s: float | None = None,
+                                  unless_frame: int | None = None) -> Frame3D:
+        """The 6D and 3D frame after the last one delivered (waits for it)."""
+        return self._data("DataGetNextTransforms2", n_bodies, n_markers, timeout_s,
+                          unless_frame)
+
+    def _data(self, name: str, n_bodies: int, n_markers: int, timeout_s: float | None,
+              unless_frame: int | None) -> Frame3D:
+        six_d = name.endswith("Transforms2")
+        frame, elems, flags, rigid, pos = self._buffers(n_bodies if six_d else 0, n_markers)
+        args = (C.byref(frame), C.byref(elems), C.byref(flags)) + ((rigid,) if six_d else ()) \
+            + (pos,)
+        self.call(name, *args, timeout_s=timeout_s,
+                  attempting=f"reading a frame ({name})")
         if frame.value == unless_frame:
             return Frame3D(frame.value, elems.value, flags.value, np.empty((0, 3), np.float32))
         xyz = np.frombuffer(pos, dtype=np.float32).reshape(-1, 3)[:n_markers].copy()
-        rec = np.frombuffer(rigid, dtype=RIGID_DTYPE)[:n_bodies].copy()
+        rec = np.frombuffer(rigid, dtype=RIGID_DTYPE)[:n_bodies].copy() if six_d else None
         return Frame3D(frame.value, elems.value, flags.value, xyz, rec)

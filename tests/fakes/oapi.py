@@ -51,6 +51,9 @@ class FakeOapi:
         self.hang: set[str] = set()
         self.frame_times: dict[int, float] = {}    # frame -> time.monotonic() it became latest
         self._error_text = ""
+        self.delay_once: dict[str, float] = {}   # function -> seconds its next call stalls
+        self.buffer_frames = 100_000              # device buffer of the "Next" family
+        self._delivered: int | None = None
         self._cache3d: tuple | None = None
         self._cache6d: tuple | None = None
         self._lock = threading.Lock()
@@ -137,6 +140,8 @@ class FakeOapi:
             "OptotrakGetStatus": self._status,
             "DataGetLatest3D": self._latest3d,
             "DataGetLatestTransforms2": self._latest6d,
+            "DataGetNext3D": self._next3d,
+            "DataGetNextTransforms2": self._next6d,
             "OptotrakGetErrorString": self._error_string,
         }
         assert set(impl) == set(oapi.PROTOTYPES)
@@ -223,6 +228,7 @@ class FakeOapi:
         if self.state != "setup":
             return self._state_error("OptotrakActivateMarkers: collection not set up")
         self.state = "active"
+        self._delivered = None
         if self.realtime:
             self.run_realtime(self.collection["frame_hz"])
         return 0
@@ -271,7 +277,48 @@ class FakeOapi:
         if self.camera_loaded != self.camera_file:
             self._release.wait()   # the real system hangs without an error
             return 1, 0
+        delay = self.delay_once.pop(name, 0.0)
+        if delay:
+            time.sleep(delay)
         return None, self._current_frame()
+
+    def _next_frame(self, current: int) -> tuple[int, int]:
+        """The "Next" family: the frame after the last delivered one, from the device buffer
+        of ``buffer_frames`` (waits for it in real time; a manual clock never waits). Returns
+        (frame, extra flags): OPTO_BUFFER_OVERRUN when older frames had to be dropped."""
+        target = current if self._delivered is None else self._delivered + 1
+        extra = 0
+        if current - target >= self.buffer_frames:
+            target = current - self.buffer_frames + 1
+            extra = oapi.OPTO_BUFFER_OVERRUN_FLAG
+        if target > current:
+            if self._rt is None:
+                target = current          # nothing new yet: the latest again
+            else:
+                wait = self.frame_time(target) - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+        self._delivered = target
+        return target, extra
+
+    def _next3d(self, pframe, pelems, pflags, pos) -> int:
+        rc, frame = self._data_common("DataGetNext3D")
+        if rc is not None:
+            return rc
+        frame, extra = self._next_frame(frame)
+        self._write_3d(frame, pos)
+        pframe[0], pelems[0] = frame, int(self.collection["n_markers"])
+        pflags[0] = self.frame_flags.get(frame, 0) | extra
+        return 0
+
+    def _next6d(self, pframe, pelems, pflags, prigid, pos) -> int:
+        rc, frame = self._data_common("DataGetNextTransforms2")
+        if rc is not None:
+            return rc
+        frame, extra = self._next_frame(frame)
+        self._fill_6d(frame, pframe, pelems, pflags, prigid, pos)
+        pflags[0] |= extra
+        return 0
 
     def _write_3d(self, frame: int, pos) -> np.ndarray:
         xyz, out = self._frame_3d(frame)
@@ -308,6 +355,9 @@ class FakeOapi:
         rc, frame = self._data_common("DataGetLatestTransforms2")
         if rc is not None:
             return rc
+        return self._fill_6d(frame, pframe, pelems, pflags, prigid, pos)
+
+    def _fill_6d(self, frame, pframe, pelems, pflags, prigid, pos) -> int:
         xyz = self._write_3d(frame, pos)
         if self._cache6d is None or self._cache6d[0] != self._key(frame):
             self._cache6d = (self._key(frame), self._solve_rigid(xyz))

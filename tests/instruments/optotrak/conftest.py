@@ -47,11 +47,13 @@ def fake() -> FakeOapi:
 def make_driver(fake):
     made = []
 
-    def make(**kw) -> OptotrakTracker:
+    def make(fake: FakeOapi = fake, **kw) -> OptotrakTracker:
+        """A driver (settle 0 s, short timeouts) on ``fake`` (default: the fixture's)."""
+        table = fake.table
         opts = dict(settle_s=0.0, call_timeout_s=2.0, system_timeout_s=2.0)
         opts.update(kw)
         settings = OptotrakDriverSettings(**opts)
-        d = OptotrakTracker(oapi.Oapi(fake.table, timeout_s=settings.call_timeout_s), settings)
+        d = OptotrakTracker(oapi.Oapi(table, timeout_s=settings.call_timeout_s), settings)
         made.append(d)
         return d
 

@@ -24,6 +24,7 @@ from instruments.optotrak.interface import (
     Tracker,
     TrackerSettings,
 )
+from tests.fakes.oapi import FakeOapi
 
 from .conftest import BODY_M, body_pose
 
@@ -83,8 +84,9 @@ def test_setup_transcript(fake, make_driver, body):
     assert fake.state == "off"
 
 
-def test_units_missing_markers_and_poses(fake, make_driver, body):
-    d = make_driver()
+@pytest.mark.parametrize("mode", ["next", "latest"])
+def test_units_missing_markers_and_poses(fake, make_driver, body, mode):
+    d = make_driver(read_mode=mode)
     d.configure(settings(body))
     d.start()
     fake.missing[1] = {0, 5}      # a loose marker and one of the body's
@@ -110,7 +112,7 @@ def test_units_missing_markers_and_poses(fake, make_driver, body):
 
 
 def test_duplicate_latest_frames_are_dropped(fake, make_driver):
-    d = make_driver()
+    d = make_driver(read_mode="latest")
     d.configure(settings())
     d.start()
     got = frames_until(d, 1)       # frame 0, the latest at activation
@@ -127,7 +129,7 @@ def test_duplicate_latest_frames_are_dropped(fake, make_driver):
 
 
 def test_overruns_and_gaps_are_reported(fake, make_driver):
-    d = make_driver()
+    d = make_driver(read_mode="latest")
     d.configure(settings())
     d.start()
     fake.frame_flags[1] = oapi.OPTO_BUFFER_OVERRUN_FLAG
@@ -146,6 +148,41 @@ def test_overruns_and_gaps_are_reported(fake, make_driver):
     assert b.frame_number == 5 and b.frame_flags == FRAME_OVERRUN | FRAME_GAP_BEFORE
     assert d.stats.buffer_overruns == 1 and d.stats.frame_overruns == 1
     assert d.stats.frames_missed == 3
+
+
+def test_next_mode_drains_in_order_and_reports_a_device_buffer_overrun(fake, make_driver):
+    d = make_driver()                       # read_mode="next" by default
+    d.configure(settings())
+    d.start()
+    frame_number(d, 0)
+    fake.advance(4)                         # 1..4 are buffered on the device: none is lost
+    got = frames_until(d, 4, stop_at=4)
+    assert [f.frame_number for f in got] == [1, 2, 3, 4] and d.stats.frames_missed == 0
+    fake.buffer_frames = 3
+    fake.advance(10)                        # 5..14: only the last 3 fit in the device buffer
+    got = frames_until(d, 3, stop_at=14)
+    assert [f.frame_number for f in got] == [12, 13, 14]
+    assert got[0].frame_flags == FRAME_BUFFER_OVERRUN | FRAME_GAP_BEFORE
+    assert d.stats.buffer_overruns == 1 and d.stats.frames_missed == 7
+    assert "DataGetLatest3D" not in fake.names()
+
+
+@pytest.mark.parametrize("mode", ["next", "latest"])
+def test_a_stalled_host_in_real_time(mode, make_driver):
+    """200 Hz in real time; the read loop stalls 0.25 s inside one call (a busy host)."""
+    fake = FakeOapi(np.tile([0.0, 0.0, -2500.0], (6, 1)), realtime=True)
+    d = make_driver(read_mode=mode, fake=fake)
+    d.configure(settings(frame_rate_hz=200.0))
+    d.start()
+    frames_until(d, 5)
+    fake.delay_once["DataGetNext3D" if mode == "next" else "DataGetLatest3D"] = 0.25
+    got = frames_until(d, 100)
+    numbers = np.array([f.frame_number for f in got])
+    if mode == "next":     # the device buffer bridges the stall: every frame, in order
+        assert np.all(np.diff(numbers) == 1) and d.stats.frames_missed == 0
+    else:                  # polling the latest frame loses what happened during the stall
+        assert d.stats.frames_missed >= 30
+    fake.release()
 
 
 def test_settings_are_checked_before_any_device_call(fake, make_driver):
@@ -219,7 +256,7 @@ def test_error_while_running_reaches_the_consumer_and_shutdown_is_complete(fake,
     d.configure(settings())
     d.start()
     frames_until(d, 1)
-    fake.fail["DataGetLatest3D"] = (1107, "Data not available: link lost")
+    fake.fail["DataGetNext3D"] = (1107, "Data not available: link lost")
     with pytest.raises(OapiError, match="link lost"):
         for _ in range(100):
             d.get_frames(5.0)
