@@ -80,6 +80,7 @@ class OptotrakDriverSettings:
     determine_system: bool = True        # regenerate the network info in memory (internal NIF)
     discovery_log: str = "transputer_discovery.log"
     strober_ports: tuple[int, int, int, int] | None = None  # markers per strober port, 3020 style
+    external_trigger: bool = False       # wait for the trigger box's edge (SCU DB9 pin 7)
     threshold: int = 30
     min_gain: int = 160
     collection_time_s: float = 99999.0   # the OAPI's longest collection; stop() ends it earlier
@@ -229,7 +230,9 @@ class OptotrakTracker:
         s, o = self.settings, self.oapi
         o.setup_collection(ts.n_markers, ts.frame_rate_hz, ts.marker_rate_hz, s.threshold,
                            s.min_gain, 0, ts.duty_cycle, ts.voltage, s.collection_time_s, 0.0,
-                           oapi_mod.OPTOTRAK_NO_FIRE_MARKERS_FLAG)
+                           oapi_mod.OPTOTRAK_NO_FIRE_MARKERS_FLAG
+                           | (oapi_mod.OPTOTRAK_EXTERNAL_TRIGGER_FLAG if s.external_trigger
+                              else 0))
         self._collection_up = True
         flags = oapi_mod.OPTOTRAK_QUATERN_RIGID_FLAG | oapi_mod.OPTOTRAK_RETURN_QUATERN_FLAG
         for rid, body in enumerate(ts.rigid_bodies):

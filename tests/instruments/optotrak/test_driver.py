@@ -84,6 +84,13 @@ def test_setup_transcript(fake, make_driver, body):
     assert fake.state == "off"
 
 
+def test_external_trigger_sets_its_collection_flag(fake, make_driver):
+    d = make_driver(external_trigger=True)
+    d.configure(settings())
+    (flags,) = [a[-1] for n, a in fake.calls if n == "OptotrakSetupCollection"]
+    assert flags == oapi.OPTOTRAK_NO_FIRE_MARKERS_FLAG | oapi.OPTOTRAK_EXTERNAL_TRIGGER_FLAG
+
+
 @pytest.mark.parametrize("mode", ["next", "latest"])
 def test_units_missing_markers_and_poses(fake, make_driver, body, mode):
     d = make_driver(read_mode=mode)
