@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     from humrep_lab.verify import cli as verify_cli
     from humrep_lab.verify import report_cli
     from instruments.fanuc import cli as fanuc_cli
+    from instruments.optotrak import cli as tracker_cli
 
     parser = _Parser(prog="humrep", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"humrep_lab {__version__}")
@@ -57,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     session_cli.register(sub)
     tui_cli.register(sub)
     calibration_cli.register(sub)
+    tracker_cli.register(sub)
     return parser
 
 

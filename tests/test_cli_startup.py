@@ -21,7 +21,7 @@ STAGE_CLIS = ("humrep_lab.cli", "humrep_lab.robot.cli", "humrep_lab.motion.cli",
               "humrep_lab.mapping.cli", "humrep_lab.program.cli", "humrep_lab.verify.cli",
               "humrep_lab.verify.report_cli", "humrep_lab.demo", "humrep_lab.motion.settings",
               "humrep_lab.session.cli", "humrep_lab.tui.cli", "humrep_lab.calibration.cli",
-              "humrep_lab.sim_cli", "instruments.fanuc.cli")
+              "humrep_lab.sim_cli", "instruments.fanuc.cli", "instruments.optotrak.cli")
 # command lines parsed (not run): every command and the options whose types run at parse time
 ARGVS = (
     ["map", "t.parquet", "--out", "o", "--toolframes", "36", "--pos-tol-mm", "1"],
@@ -45,6 +45,9 @@ ARGVS = (
     ["robot", "stream", "--seconds", "1", "--out", "j.parquet", "--sim"],
     ["sim", "controller", "--port", "59002", "--seconds", "1"],
     ["sim", "lab"],
+    ["tracker", "status", "--sim", "--rate", "200"],
+    ["tracker", "capture", "--seconds", "2", "--out", "c.parquet", "--rig", "a.rig"],
+    ["tracker", "pivot", "--out", "p.json", "--threshold-mm", "0.3"],
 )
 
 
