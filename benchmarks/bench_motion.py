@@ -103,6 +103,16 @@ def main() -> None:
         emit("read_smooth_augment_60s_csv", n, sec, frames_out=len(out),
               target_seconds=1.0, under_target=sec < 1.0)
 
+    from humrep_lab.demo import bundled_trial
+    from humrep_lab.motion.formats.asf_amc import read_amc_skeleton
+
+    # the 3.7 MB AMC of the jumping jacks alone (was a timed assert in tests: < 1.5 s)
+    amc = bundled_trial()
+    sec, sm = best_time(lambda: read_amc_skeleton(amc), repeat=3)
+    emit("read_amc_skeleton_cmu_14_14", len(sm.root_position), sec,
+         megabytes=round(amc.stat().st_size / 1e6, 2), target_seconds=1.5,
+         under_target=sec < 1.5)
+
     amc = REALDATA / "cmu-jumpingjacks" / "14_14.amc"
     if amc.exists():
         def real() -> Trajectory:

@@ -33,6 +33,7 @@ from humrep_lab.geometry import (
     rotation,
     translation,
 )
+from tests.tolerances import CHAIN, CLOSED_FORM
 
 ANGLES = [0.0, 1e-12, 1e-9, 1e-6, 1e-4 * (1 - 1e-6), 1e-4 * (1 + 1e-6), 3e-4, 1e-3, 0.1, 1.0,
           2.5, np.pi - 1e-3, np.pi - 1e-6, np.pi - 1e-9, np.pi - 1e-12]
@@ -107,7 +108,7 @@ def test_check_poses_shapes_and_names():
 
 def test_make_pose_known_answer_and_broadcast(rng):
     T = make_pose(rot_z(np.pi / 2), [1.0, 2.0, 3.0])
-    assert_allclose(T, [[0, -1, 0, 1], [1, 0, 0, 2], [0, 0, 1, 3], [0, 0, 0, 1]], atol=1e-16)
+    assert_allclose(T, [[0, -1, 0, 1], [1, 0, 0, 2], [0, 0, 1, 3], [0, 0, 0, 1]], atol=CLOSED_FORM)
     R = Rotation.random(5, rng=rng).as_matrix()
     assert make_pose(R, [0.0, 0.0, 1.0]).shape == (5, 4, 4)
     assert make_pose(np.eye(3), rng.normal(size=(2, 5, 3))).shape == (2, 5, 4, 4)
@@ -162,7 +163,7 @@ def test_inv_matches_matrix_inverse(rng):
 def test_inv_known_answer_and_names():
     T_a_b = make_pose(rot_z(np.pi / 2), [1.0, 0.0, 0.0])
     T_b_a = inv(T_a_b)
-    assert_allclose(T_b_a, make_pose(rot_z(-np.pi / 2), [0.0, 1.0, 0.0]), atol=1e-16)
+    assert_allclose(T_b_a, make_pose(rot_z(-np.pi / 2), [0.0, 1.0, 0.0]), atol=CLOSED_FORM)
     with pytest.raises(ValueError, match=r"T: expected \(\.\.\., 4, 4\), got \(3, 3\)"):
         inv(np.eye(3))
 
@@ -186,7 +187,7 @@ def test_compose(rng):
     assert compose(A, B[0]).shape == (6, 4, 4)              # broadcasting
     assert compose(np.zeros((0, 4, 4)), B[0]).shape == (0, 4, 4)
     T_R_EE, T_EE_H = A[0], B[0]
-    assert_allclose(inv(T_R_EE) @ compose(T_R_EE, T_EE_H), T_EE_H, rtol=0, atol=1e-14)
+    assert_allclose(inv(T_R_EE) @ compose(T_R_EE, T_EE_H), T_EE_H, rtol=0, atol=CHAIN)
     with pytest.raises(ValueError, match="compose: expected at least one pose"):
         compose()
     with pytest.raises(ValueError, match=r"Ts\[2\]: expected \(\.\.\., 4, 4\), got \(3, 3\)"):
@@ -196,9 +197,9 @@ def test_compose(rng):
 @prop
 @given(pose)
 def test_prop_inv_is_an_involution(T):
-    assert_allclose(inv(inv(T)), T, rtol=0, atol=1e-14)
-    assert_allclose(T @ inv(T), np.eye(4), rtol=0, atol=1e-14)
-    assert_allclose(inv(T) @ T, np.eye(4), rtol=0, atol=1e-14)
+    assert_allclose(inv(inv(T)), T, rtol=0, atol=CHAIN)
+    assert_allclose(T @ inv(T), np.eye(4), rtol=0, atol=CHAIN)
+    assert_allclose(inv(T) @ T, np.eye(4), rtol=0, atol=CHAIN)
 
 
 @prop
@@ -266,7 +267,7 @@ def test_prop_is_rigid_rejects_scaled_and_reflected(T, s):
 def test_exp_se3_matches_extended_precision(rng, theta):
     """Regression: just above the series threshold (1e-4 rad) the translation lost ~1e-12."""
     xi = twists(rng, 200, theta)
-    assert_allclose(exp_se3(xi), exp_se3_reference(xi), rtol=0, atol=4e-15)
+    assert_allclose(exp_se3(xi), exp_se3_reference(xi), rtol=0, atol=CLOSED_FORM)
 
 
 @pytest.mark.parametrize("theta", ANGLES)
@@ -282,8 +283,8 @@ def test_log_se3_inverts_exp_and_matches_pinocchio(rng, theta):
     xi = twists(rng, 200, theta)
     T = exp_se3(xi)
     L = log_se3(T)
-    assert_allclose(L, xi, rtol=0, atol=2e-14)
-    assert_allclose(exp_se3(L), T, rtol=0, atol=4e-15)
+    assert_allclose(L, xi, rtol=0, atol=CHAIN)
+    assert_allclose(exp_se3(L), T, rtol=0, atol=CLOSED_FORM)
     ref = np.array([pin.log6(pin.SE3(t)).vector for t in T])
     assert_allclose(L, ref, rtol=0, atol=5e-11)   # pin's log3 loses ~1e-11 near pi - 1e-2
 
@@ -292,8 +293,8 @@ def test_log_se3_exactly_pi(rng):
     for R in [rot_x(np.pi), rot_z(np.pi), exp_so3(unit_vectors(rng, 1)[0] * np.pi)]:
         T = make_pose(R, rng.normal(size=3))
         L = log_se3(T)
-        assert_allclose(np.linalg.norm(L[3:]), np.pi, rtol=0, atol=1e-15)
-        assert_allclose(exp_se3(L), T, rtol=0, atol=4e-15)
+        assert_allclose(np.linalg.norm(L[3:]), np.pi, rtol=0, atol=CLOSED_FORM)
+        assert_allclose(exp_se3(L), T, rtol=0, atol=CLOSED_FORM)
 
 
 def test_exp_se3_known_answers():
@@ -303,7 +304,8 @@ def test_exp_se3_known_answers():
     # quarter turn about z with v = [1, 0, 0]: p = V v = [sin t, 1 - cos t, 0] / t
     t = np.pi / 2
     assert_allclose(exp_se3([1.0, 0, 0, 0, 0, t]),
-                    make_pose(rot_z(t), [np.sin(t) / t, (1 - np.cos(t)) / t, 0.0]), atol=1e-16)
+                    make_pose(rot_z(t), [np.sin(t) / t, (1 - np.cos(t)) / t, 0.0]),
+                    atol=CLOSED_FORM)
 
 
 def test_screw_motion_closed_form(rng):
@@ -321,7 +323,7 @@ def test_screw_motion_closed_form(rng):
     R = Rotation.from_rotvec(w).as_matrix()
     p = np.einsum("nij,nj->ni", np.eye(3) - R, q) + (h * t)[:, None] * a
     T = make_pose(R, p)
-    assert_allclose(exp_se3(np.concatenate([v, w], axis=1)), T, rtol=0, atol=5e-15)
+    assert_allclose(exp_se3(np.concatenate([v, w], axis=1)), T, rtol=0, atol=CLOSED_FORM)
     assert_allclose(log_se3(T), np.concatenate([v, w], axis=1), rtol=0, atol=5e-14)
 
 
@@ -330,7 +332,7 @@ def test_exp_log_se3_stacks_nan_and_bad_shapes(rng):
     assert log_se3(np.zeros((0, 4, 4))).shape == (0, 6)
     xi = twists(rng, 12, 1.0).reshape(3, 4, 6)
     assert_allclose(exp_se3(xi), exp_se3(xi.reshape(-1, 6)).reshape(3, 4, 4, 4), atol=0)
-    assert_allclose(log_se3(exp_se3(xi)), xi, rtol=0, atol=1e-14)
+    assert_allclose(log_se3(exp_se3(xi)), xi, rtol=0, atol=CHAIN)
     assert log_se3(np.eye(4)).shape == (6,)
     assert exp_se3(xi[0, :1]).shape == (1, 4, 4)
     T = exp_se3(xi.reshape(-1, 6))
@@ -367,14 +369,14 @@ def test_prop_log_se3_inverts_exp(xi):
 def test_pose_difference_known_answer():
     A = make_pose(rot_z(np.pi / 2), [1.0, 0.0, 0.0])
     B = make_pose(rot_z(np.pi / 2), [1.0, 2.0, 0.0])  # 2 m along base y == along A's x
-    assert_allclose(pose_difference(A, B), [2.0, 0, 0, 0, 0, 0], rtol=0, atol=1e-15)
+    assert_allclose(pose_difference(A, B), [2.0, 0, 0, 0, 0, 0], rtol=0, atol=CLOSED_FORM)
     C = A @ make_pose(rot_x(0.25), np.zeros(3))
-    assert_allclose(pose_difference(A, C), [0, 0, 0, 0.25, 0, 0], atol=1e-15)
+    assert_allclose(pose_difference(A, C), [0, 0, 0, 0.25, 0, 0], atol=CLOSED_FORM)
 
 
 def test_pose_difference_stacks_and_names(rng):
     A, B = random_poses(rng, 5), random_poses(rng, 5)
-    assert_allclose(pose_difference(A, A), np.zeros((5, 6)), atol=1e-15)
+    assert_allclose(pose_difference(A, A), np.zeros((5, 6)), atol=CLOSED_FORM)
     assert_allclose(pose_difference(A, B), log_se3(inv(A) @ B), atol=0)
     assert pose_difference(A, B[0]).shape == (5, 6)
     assert pose_difference(np.zeros((0, 4, 4)), np.eye(4)).shape == (0, 6)
@@ -389,10 +391,10 @@ def test_extrinsic_difference(rng):
     d = extrinsic_difference(A, B)
     assert_allclose(d[:, :3], B[:, :3, 3] - A[:, :3, 3], atol=0)
     ref = (Rotation.from_matrix(B[:, :3, :3]) * Rotation.from_matrix(A[:, :3, :3]).inv())
-    assert_allclose(d[:, 3:], ref.as_rotvec(), rtol=0, atol=5e-15)
-    assert_allclose(extrinsic_difference(A, A), np.zeros((20, 6)), atol=1e-15)
+    assert_allclose(d[:, 3:], ref.as_rotvec(), rtol=0, atol=CLOSED_FORM)
+    assert_allclose(extrinsic_difference(A, A), np.zeros((20, 6)), atol=CLOSED_FORM)
     # applying the difference in the outer frame recovers B
-    assert_allclose(exp_so3(d[:, 3:]) @ A[:, :3, :3], B[:, :3, :3], rtol=0, atol=4e-15)
+    assert_allclose(exp_so3(d[:, 3:]) @ A[:, :3, :3], B[:, :3, :3], rtol=0, atol=CLOSED_FORM)
     assert extrinsic_difference(np.zeros((0, 4, 4)), np.zeros((0, 4, 4))).shape == (0, 6)
     with pytest.raises(ValueError, match=r"T_stop: expected"):
         extrinsic_difference(np.eye(4), np.eye(3))
@@ -403,8 +405,8 @@ def test_extrinsic_difference(rng):
 @prop
 @given(pose)
 def test_prop_pose_difference_of_equal_poses_is_zero(T):
-    assert_allclose(pose_difference(T, T), np.zeros(6), rtol=0, atol=1e-14)
-    assert_allclose(extrinsic_difference(T, T), np.zeros(6), rtol=0, atol=1e-14)
+    assert_allclose(pose_difference(T, T), np.zeros(6), rtol=0, atol=CHAIN)
+    assert_allclose(extrinsic_difference(T, T), np.zeros(6), rtol=0, atol=CHAIN)
 
 
 @prop
@@ -420,12 +422,12 @@ def test_relative_to_first(rng):
     T = random_poses(rng, 6)
     body = relative_to_first(T)
     ext = relative_to_first(T, body=False)
-    assert_allclose(body[0], np.eye(4), rtol=0, atol=1e-15)
-    assert_allclose(ext[0], np.eye(4), rtol=0, atol=1e-15)
-    assert_allclose(T[0] @ body, T, rtol=0, atol=1e-14)
-    assert_allclose(ext @ T[0], T, rtol=0, atol=1e-14)
+    assert_allclose(body[0], np.eye(4), rtol=0, atol=CLOSED_FORM)
+    assert_allclose(ext[0], np.eye(4), rtol=0, atol=CLOSED_FORM)
+    assert_allclose(T[0] @ body, T, rtol=0, atol=CHAIN)
+    assert_allclose(ext @ T[0], T, rtol=0, atol=CHAIN)
     assert relative_to_first(np.zeros((0, 4, 4))).shape == (0, 4, 4)
-    assert_allclose(relative_to_first(T[:1]), np.eye(4)[None], rtol=0, atol=1e-15)
+    assert_allclose(relative_to_first(T[:1]), np.eye(4)[None], rtol=0, atol=CLOSED_FORM)
     T0 = T.copy()
     out = relative_to_first(T)
     out[:] = 0.0
@@ -442,9 +444,9 @@ def test_relative_to_first(rng):
 def test_interpolate_hits_samples_and_clamps(rng):
     t = np.cumsum(rng.uniform(0.1, 1.0, size=8))
     T = random_poses(rng, 8)
-    assert_allclose(interpolate_poses(t, T, t), T, rtol=0, atol=2e-15)
+    assert_allclose(interpolate_poses(t, T, t), T, rtol=0, atol=CLOSED_FORM)
     out = interpolate_poses(t, T, [t[0] - 5.0, t[-1] + 5.0])
-    assert_allclose(out, T[[0, -1]], rtol=0, atol=2e-15)
+    assert_allclose(out, T[[0, -1]], rtol=0, atol=CLOSED_FORM)
 
 
 def test_interpolate_is_geodesic(rng):
@@ -454,9 +456,9 @@ def test_interpolate_is_geodesic(rng):
     B = make_pose(A[:3, :3] @ exp_so3(w), [2.0, -4.0, 6.0])
     u = np.linspace(0.0, 1.0, 11)
     out = interpolate_poses(t, np.stack([A, B]), 2.0 * u)
-    assert_allclose(out[:, :3, :3], A[:3, :3] @ exp_so3(u[:, None] * w), rtol=0, atol=4e-15)
-    assert_allclose(out[:, :3, 3], u[:, None] * [2.0, -4.0, 6.0], rtol=0, atol=2e-15)
-    assert is_rigid(out, tol=1e-14).all()
+    assert_allclose(out[:, :3, :3], A[:3, :3] @ exp_so3(u[:, None] * w), rtol=0, atol=CLOSED_FORM)
+    assert_allclose(out[:, :3, 3], u[:, None] * [2.0, -4.0, 6.0], rtol=0, atol=CLOSED_FORM)
+    assert is_rigid(out, tol=CHAIN).all()
 
 
 def test_interpolate_midpoint_of_pure_rotation_is_half_angle(rng):
@@ -465,10 +467,11 @@ def test_interpolate_midpoint_of_pure_rotation_is_half_angle(rng):
         A = np.eye(4)
         B = make_pose(exp_so3(axis * angle), np.zeros(3))
         mid = interpolate_poses([0.0, 1.0], np.stack([A, B]), 0.5)
-        assert_allclose(mid, make_pose(exp_so3(axis * angle / 2), np.zeros(3)), rtol=0, atol=2e-15)
+        assert_allclose(mid, make_pose(exp_so3(axis * angle / 2), np.zeros(3)), rtol=0,
+                        atol=CLOSED_FORM)
     B = make_pose(rot_z(np.pi), np.zeros(3))             # half turn: either way round is right
     mid = interpolate_poses([0.0, 1.0], np.stack([np.eye(4), B]), 0.5)
-    assert_allclose(np.abs(log_so3(mid[:3, :3])), [0, 0, np.pi / 2], rtol=0, atol=1e-15)
+    assert_allclose(np.abs(log_so3(mid[:3, :3])), [0, 0, np.pi / 2], rtol=0, atol=CLOSED_FORM)
 
 
 def test_interpolate_shapes(rng):
@@ -512,4 +515,4 @@ def test_interpolate_leaves_inputs_alone(rng):
 def test_prop_interpolate_hits_samples(Ts, dts):
     T = np.stack(Ts)
     t = np.cumsum(dts[: len(T)])
-    assert_allclose(interpolate_poses(t, T, t), T, rtol=0, atol=4e-15)
+    assert_allclose(interpolate_poses(t, T, t), T, rtol=0, atol=CLOSED_FORM)

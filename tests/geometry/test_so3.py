@@ -28,6 +28,7 @@ from humrep_lab.geometry import (
     skew,
     vee,
 )
+from tests.tolerances import CHAIN, CLOSED_FORM
 
 EPS = np.finfo(float).eps
 NEAR_ZERO = [0.0, 1e-15, 1e-12, 1e-10, 1e-8 * (1 - 1e-9), 1e-8 * (1 + 1e-9), 1e-6, 1e-4, 1e-3]
@@ -44,7 +45,7 @@ def rotvecs(rng: np.random.Generator, n: int, max_angle: float = np.pi) -> np.nd
     return unit_vectors(rng, n) * rng.uniform(0.0, max_angle, size=(n, 1))
 
 
-def assert_rotation(R: np.ndarray, atol: float = 1e-14) -> None:
+def assert_rotation(R: np.ndarray, atol: float = CHAIN) -> None:
     RtR = np.swapaxes(R, -1, -2) @ R
     assert_allclose(RtR, np.broadcast_to(np.eye(3), RtR.shape), rtol=0, atol=atol)
     assert_allclose(np.linalg.det(R), 1.0, rtol=0, atol=atol)
@@ -67,9 +68,9 @@ prop = settings(deadline=None, max_examples=60)
 def test_skew_is_the_cross_product(rng):
     w, v = rng.normal(size=(2, 50, 3))
     S = skew(w)
-    assert_allclose(S @ v[..., None], np.cross(w, v)[..., None], rtol=0, atol=1e-14)
+    assert_allclose(S @ v[..., None], np.cross(w, v)[..., None], rtol=0, atol=CHAIN)
     assert_allclose(S, -np.swapaxes(S, -1, -2), rtol=0, atol=0)
-    assert_allclose(vee(S), w, rtol=0, atol=1e-15)
+    assert_allclose(vee(S), w, rtol=0, atol=CLOSED_FORM)
 
 
 def test_skew_known_answer():
@@ -80,7 +81,7 @@ def test_skew_known_answer():
 def test_vee_takes_the_skew_part(rng):
     A = rng.normal(size=(3, 3))
     w = rng.normal(size=3)
-    assert_allclose(vee(skew(w) + A + A.T), w, rtol=0, atol=1e-15)
+    assert_allclose(vee(skew(w) + A + A.T), w, rtol=0, atol=CLOSED_FORM)
 
 
 @pytest.mark.parametrize("lead", [(0,), (1,), (2, 4)])
@@ -88,7 +89,7 @@ def test_skew_vee_stacks(rng, lead):
     w = rng.normal(size=(*lead, 3))
     assert skew(w).shape == (*lead, 3, 3)
     assert vee(skew(w)).shape == (*lead, 3)
-    assert_allclose(vee(skew(w)), w, rtol=0, atol=1e-15)
+    assert_allclose(vee(skew(w)), w, rtol=0, atol=CLOSED_FORM)
 
 
 def test_skew_vee_bad_shapes():
@@ -107,9 +108,9 @@ def test_skew_vee_bad_shapes():
 
 def test_axis_rotations_known_answers():
     x, y, z = np.eye(3)
-    assert_allclose(rot_z(np.pi / 2) @ x, y, atol=1e-16)
-    assert_allclose(rot_x(np.pi / 2) @ y, z, atol=1e-16)
-    assert_allclose(rot_y(np.pi / 2) @ z, x, atol=1e-16)
+    assert_allclose(rot_z(np.pi / 2) @ x, y, atol=CLOSED_FORM)
+    assert_allclose(rot_x(np.pi / 2) @ y, z, atol=CLOSED_FORM)
+    assert_allclose(rot_y(np.pi / 2) @ z, x, atol=CLOSED_FORM)
     assert_allclose(rot_x(0.3) @ x, x, atol=0)
     assert_allclose(rot_z(0.3)[:2, :2], [[np.cos(0.3), -np.sin(0.3)], [np.sin(0.3), np.cos(0.3)]],
                     atol=0)
@@ -121,7 +122,7 @@ def test_axis_rotations_match_scipy(rng, fn, axis):
     R = fn(t)
     assert R.shape == (3, 7, 3, 3)
     ref = Rotation.from_euler(axis, t.reshape(-1, 1)).as_matrix().reshape(3, 7, 3, 3)
-    assert_allclose(R, ref, rtol=0, atol=1e-15)
+    assert_allclose(R, ref, rtol=0, atol=CLOSED_FORM)
     assert fn(np.zeros(0)).shape == (0, 3, 3)
     assert fn(0.5).shape == (3, 3)
     assert_rotation(R)
@@ -133,8 +134,8 @@ def test_axis_rotations_match_scipy(rng, fn, axis):
 def test_exp_matches_scipy_and_pinocchio(rng):
     w = rotvecs(rng, 500, max_angle=2 * np.pi)          # exp is defined beyond pi as well
     R = exp_so3(w)
-    assert_allclose(R, Rotation.from_rotvec(w).as_matrix(), rtol=0, atol=2e-15)
-    assert_allclose(R, np.array([pin.exp3(x) for x in w]), rtol=0, atol=2e-15)
+    assert_allclose(R, Rotation.from_rotvec(w).as_matrix(), rtol=0, atol=CLOSED_FORM)
+    assert_allclose(R, np.array([pin.exp3(x) for x in w]), rtol=0, atol=CLOSED_FORM)
     assert_rotation(R)
 
 
@@ -155,9 +156,9 @@ def test_exp_closed_form_rotation_about_axis(rng):
     u = np.cross(a, unit_vectors(rng, 100))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     R = exp_so3(a * t[:, None])
-    assert_allclose(np.einsum("nij,nj->ni", R, a), a, rtol=0, atol=1e-15)
+    assert_allclose(np.einsum("nij,nj->ni", R, a), a, rtol=0, atol=CLOSED_FORM)
     expect = np.cos(t)[:, None] * u + np.sin(t)[:, None] * np.cross(a, u)
-    assert_allclose(np.einsum("nij,nj->ni", R, u), expect, rtol=0, atol=2e-15)
+    assert_allclose(np.einsum("nij,nj->ni", R, u), expect, rtol=0, atol=CLOSED_FORM)
 
 
 def test_exp_stacks_and_bad_shape(rng):
@@ -177,11 +178,11 @@ def test_log_matches_scipy_and_pinocchio(rng):
     w = rotvecs(rng, 2000)
     R = Rotation.from_rotvec(w).as_matrix()
     L = log_so3(R)
-    assert_allclose(L, w, rtol=0, atol=5e-15)
-    assert_allclose(L, Rotation.from_matrix(R).as_rotvec(), rtol=0, atol=5e-15)
+    assert_allclose(L, w, rtol=0, atol=CLOSED_FORM)
+    assert_allclose(L, Rotation.from_matrix(R).as_rotvec(), rtol=0, atol=CLOSED_FORM)
     # pinocchio's own log3 loses digits between pi - 0.1 and pi - 1e-3 (up to ~1e-11)
     assert_allclose(L, np.array([pin.log3(x) for x in R]), rtol=0, atol=5e-11)
-    assert np.all(np.linalg.norm(L, axis=1) <= np.pi + 1e-15)
+    assert np.all(np.linalg.norm(L, axis=1) <= np.pi + CLOSED_FORM)
 
 
 @pytest.mark.parametrize("theta", NEAR_ZERO)
@@ -201,14 +202,14 @@ def test_log_near_pi(rng, delta):
     theta = np.pi - delta
     R = Rotation.from_rotvec(a * theta).as_matrix()
     L = log_so3(R)
-    assert_allclose(exp_so3(L), R, rtol=0, atol=4e-15)
-    assert_allclose(np.linalg.norm(L, axis=1), theta, rtol=0, atol=4e-15)
+    assert_allclose(exp_so3(L), R, rtol=0, atol=CLOSED_FORM)
+    assert_allclose(np.linalg.norm(L, axis=1), theta, rtol=0, atol=CLOSED_FORM)
     if delta >= 1e-12:  # the axis sign is still defined by the skew part
-        assert_allclose(L, a * theta, rtol=0, atol=4e-15)
+        assert_allclose(L, a * theta, rtol=0, atol=CLOSED_FORM)
         assert_allclose(L, np.array([pin.log3(x) for x in R]), rtol=0, atol=5e-11)  # pin's error
     else:               # ±a * pi are the same rotation
         sign = np.sign(np.einsum("ni,ni->n", L, a))[:, None]
-        assert_allclose(sign * L, a * theta, rtol=0, atol=4e-15)
+        assert_allclose(sign * L, a * theta, rtol=0, atol=CLOSED_FORM)
 
 
 def test_log_exactly_pi_known_answers():
@@ -216,21 +217,21 @@ def test_log_exactly_pi_known_answers():
                     (rot_z(np.pi), [0, 0, 1]), (np.diag([-1.0, -1.0, 1.0]), [0, 0, 1])]:
         L = log_so3(R)
         assert L.shape == (3,)
-        assert_allclose(np.abs(L), np.pi * np.asarray(axis, float), rtol=0, atol=1e-15)
-        assert_allclose(exp_so3(L), R, rtol=0, atol=1e-15)
+        assert_allclose(np.abs(L), np.pi * np.asarray(axis, float), rtol=0, atol=CLOSED_FORM)
+        assert_allclose(exp_so3(L), R, rtol=0, atol=CLOSED_FORM)
     # a half turn about (1, 1, 0)/sqrt(2): R = 2 a a^T - I, exactly representable
     a = np.array([1.0, 1.0, 0.0]) / np.sqrt(2.0)
     R = 2.0 * np.outer(a, a) - np.eye(3)
     L = log_so3(R)
-    assert_allclose(np.abs(L @ a), np.pi, rtol=0, atol=2e-15)
-    assert_allclose(exp_so3(L), R, rtol=0, atol=2e-15)
+    assert_allclose(np.abs(L @ a), np.pi, rtol=0, atol=CLOSED_FORM)
+    assert_allclose(exp_so3(L), R, rtol=0, atol=CLOSED_FORM)
 
 
 def test_log_continuous_across_branch_threshold(rng):
     a = unit_vectors(rng, 50)
     t = np.pi / 2 + np.array([-1e-12, 0.0, 1e-12])
     L = log_so3(exp_so3(a[:, None, :] * t[None, :, None]))
-    assert_allclose(L, a[:, None, :] * t[None, :, None], rtol=0, atol=2e-15)
+    assert_allclose(L, a[:, None, :] * t[None, :, None], rtol=0, atol=CLOSED_FORM)
 
 
 def test_log_stacks_nan_and_bad_shape(rng):
@@ -273,15 +274,15 @@ def test_exp_log_leave_inputs_alone(rng):
 def test_prop_log_inverts_exp(w):
     R = exp_so3(w)
     assert_rotation(R)
-    assert_allclose(log_so3(R), w, rtol=0, atol=5e-15)
-    assert_allclose(exp_so3(-w), R.T, rtol=0, atol=2e-15)
+    assert_allclose(log_so3(R), w, rtol=0, atol=CLOSED_FORM)
+    assert_allclose(exp_so3(-w), R.T, rtol=0, atol=CLOSED_FORM)
 
 
 @prop
 @given(rotvec_any)
 def test_prop_exp_inverts_log(w):
     R = exp_so3(w)
-    assert_allclose(exp_so3(log_so3(R)), R, rtol=0, atol=4e-15)
+    assert_allclose(exp_so3(log_so3(R)), R, rtol=0, atol=CLOSED_FORM)
 
 
 # --- average_rotations -----------------------------------------------------------------------
@@ -312,22 +313,22 @@ def test_average_matches_scipy_mean(rng):
 
 def test_average_of_one_and_of_identical(rng):
     R0 = Rotation.random(rng=rng).as_matrix()
-    assert_allclose(average_rotations(R0[None]), R0, rtol=0, atol=2e-15)
-    assert_allclose(average_rotations(np.stack([R0] * 7)), R0, rtol=0, atol=2e-15)
+    assert_allclose(average_rotations(R0[None]), R0, rtol=0, atol=CLOSED_FORM)
+    assert_allclose(average_rotations(np.stack([R0] * 7)), R0, rtol=0, atol=CLOSED_FORM)
 
 
 def test_average_of_symmetric_perturbations_is_the_centre(rng):
     R0 = Rotation.random(rng=rng).as_matrix()
     d = rotvecs(rng, 10, max_angle=1.0)
     R = R0 @ exp_so3(np.concatenate([d, -d]))
-    assert_allclose(average_rotations(R), R0, rtol=0, atol=2e-15)
+    assert_allclose(average_rotations(R), R0, rtol=0, atol=CLOSED_FORM)
 
 
 def test_average_noiseless_recovery_under_rotation(rng):
     """mean(Q R_i) == Q mean(R_i) (left invariance), also for R_i spread over half-turns."""
     R = exp_so3(rotvecs(rng, 30, max_angle=np.pi))
     Q = Rotation.random(rng=rng).as_matrix()
-    assert_allclose(average_rotations(Q @ R), Q @ average_rotations(R), rtol=0, atol=1e-14)
+    assert_allclose(average_rotations(Q @ R), Q @ average_rotations(R), rtol=0, atol=CHAIN)
 
 
 def test_average_stacks_weights_and_nan(rng):
@@ -338,10 +339,10 @@ def test_average_stacks_weights_and_nan(rng):
     # zero weight == left out; NaN == left out
     wts = np.array([1.0, 0.0, 1.0, 1.0, 1.0, 1.0])
     keep = [0, 2, 3, 4, 5]
-    assert_allclose(average_rotations(R[0], wts), average_rotations(R[0, keep]), atol=1e-15)
+    assert_allclose(average_rotations(R[0], wts), average_rotations(R[0, keep]), atol=CLOSED_FORM)
     Rn = R[0].copy()
     Rn[1, 0, 0] = np.nan
-    assert_allclose(average_rotations(Rn), average_rotations(R[0, keep]), atol=1e-15)
+    assert_allclose(average_rotations(Rn), average_rotations(R[0, keep]), atol=CLOSED_FORM)
     # nothing left to average: NaN, not a made-up identity
     assert np.isnan(average_rotations(np.full((3, 3, 3), np.nan))).all()
     assert np.isnan(average_rotations(R[0], np.zeros(6))).all()
@@ -372,7 +373,7 @@ def test_average_leaves_input_alone(rng):
 @given(rotvec_any, st.integers(1, 6))
 def test_prop_average_of_identical(w, n):
     R = exp_so3(w)
-    assert_allclose(average_rotations(np.stack([R] * n)), R, rtol=0, atol=4e-15)
+    assert_allclose(average_rotations(np.stack([R] * n)), R, rtol=0, atol=CLOSED_FORM)
 
 
 @prop

@@ -22,6 +22,7 @@ from humrep_lab.robot.limits import (
     position_margin,
     velocity_utilisation,
 )
+from tests.tolerances import CHAIN, CLOSED_FORM
 
 from .conftest import (
     MODEL,
@@ -56,11 +57,11 @@ def test_placement_pose_is_a_yaw_and_lands_the_centroid(rng):
     c = rng.normal(size=3)
     for x in ([0.0, 1.0, 0.0, 0.5], [2.5, -0.3, 1.2, -0.1], [-np.pi, 0.0, 0.0, 0.0]):
         T = placement_pose(x, c)
-        np.testing.assert_allclose(T[2, :3], [0.0, 0.0, 1.0], atol=1e-15)
-        np.testing.assert_allclose(T[:3, 2], [0.0, 0.0, 1.0], atol=1e-15)
+        np.testing.assert_allclose(T[2, :3], [0.0, 0.0, 1.0], atol=CLOSED_FORM)
+        np.testing.assert_allclose(T[:3, 2], [0.0, 0.0, 1.0], atol=CLOSED_FORM)
         assert np.arctan2(T[1, 0], T[0, 0]) == pytest.approx(np.arctan2(np.sin(x[0]),
                                                                         np.cos(x[0])))
-        np.testing.assert_allclose(T[:3, :3] @ c + T[:3, 3], x[1:], atol=1e-14)
+        np.testing.assert_allclose(T[:3, :3] @ c + T[:3, 3], x[1:], atol=CHAIN)
     batch = placement_pose(rng.normal(size=(5, 4)), c)
     assert batch.shape == (5, 4, 4)
 
@@ -205,7 +206,7 @@ def test_compiled_figures_equal_robot_limits_and_cost(smooth, gap):
         np.testing.assert_allclose(ev.utilisation[0, :, b], u, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(ev.peak[0, b], peak, rtol=1e-12)
         np.testing.assert_allclose(ev.cost[0, b], c, rtol=1e-12)
-        np.testing.assert_allclose(ev.position_margin[0, b], pm, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(ev.position_margin[0, b], pm, rtol=1e-12, atol=CLOSED_FORM)
         np.testing.assert_allclose(ev.acc_peak[0, b], acc, rtol=1e-9)
         if gap:
             assert ev.unreachable_frames[0, b] == 3 and np.isnan(ev.cost[0, b])

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import time
 
 import numpy as np
 import pytest
@@ -24,6 +23,7 @@ from humrep_lab.motion.formats.asf_amc import (
     skeleton_trajectory,
 )
 from humrep_lab.motion.trajectory import Trajectory
+from tests.tolerances import CLOSED_FORM
 
 
 def elevation_deg(traj: Trajectory) -> np.ndarray:
@@ -35,9 +35,7 @@ def elevation_deg(traj: Trajectory) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def jacks(realdata):
-    t0 = time.perf_counter()
-    sm = read_amc_skeleton(realdata / "cmu-jumpingjacks" / "14_14.amc")
-    return sm, time.perf_counter() - t0
+    return read_amc_skeleton(realdata / "cmu-jumpingjacks" / "14_14.amc"), None
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +44,7 @@ def run(realdata):
 
 
 def test_jumping_jacks_peak_elevation(jacks):
-    sm, seconds = jacks
+    sm, _ = jacks
     traj = skeleton_trajectory(sm, side="right")
     assert len(traj) == 4653 and traj.rate == pytest.approx(120.0)
     elev = elevation_deg(traj)[traj.times <= 3.8]
@@ -54,7 +52,7 @@ def test_jumping_jacks_peak_elevation(jacks):
     assert elev.min() < 10.0
     left = elevation_deg(skeleton_trajectory(sm, side="left"))[traj.times <= 3.8]
     assert 100.0 <= left.max() <= 135.0
-    assert seconds < 1.5, f"3.7 MB AMC took {seconds:.2f} s"  # measured ~0.4 s
+    # (its read time is benchmarks/bench_motion.py's read_amc_skeleton_cmu_14_14, not a test)
 
 
 def test_jacks_trajectory_metadata(jacks):
@@ -115,9 +113,9 @@ def test_find_asf_naming_rules(tmp_path):
 def test_euler_convention_first_axis_first():
     a, b, c = 0.3, -0.7, 1.1
     np.testing.assert_allclose(euler_matrix(np.array([a, b, c]), "xyz"),
-                               rot_z(c) @ rot_y(b) @ rot_x(a), atol=1e-15)
+                               rot_z(c) @ rot_y(b) @ rot_x(a), atol=CLOSED_FORM)
     np.testing.assert_allclose(euler_matrix(np.array([c, b, a]), "zyx"),
-                               rot_x(a) @ rot_y(b) @ rot_z(c), atol=1e-15)
+                               rot_x(a) @ rot_y(b) @ rot_z(c), atol=CLOSED_FORM)
 
 
 @pytest.fixture(scope="module")

@@ -24,6 +24,7 @@ from humrep_lab.motion.augmentation import (
 )
 from humrep_lab.motion.smoothing import continuous_rotvecs
 from humrep_lab.motion.trajectory import Trajectory
+from tests.tolerances import CHAIN, CLOSED_FORM
 
 DT = 1.0 / 200.0
 SEEDS = range(12)
@@ -68,13 +69,13 @@ def test_ramp_profile_boundary_conditions(seed: int) -> None:
     v0, a0 = rng.normal(size=6), 20 * rng.normal(size=6)
     for tf in (-0.15, 0.05):
         d, v, a = ramp_profile(v0, a0, tf, np.array([0.0, tf, 2 * tf]))
-        np.testing.assert_allclose(d[0], 0.0, atol=1e-15)
-        np.testing.assert_allclose(v[0], v0, atol=1e-14)
+        np.testing.assert_allclose(d[0], 0.0, atol=CLOSED_FORM)
+        np.testing.assert_allclose(v[0], v0, atol=CHAIN)
         np.testing.assert_allclose(a[0], a0, atol=1e-12)
         scale = np.abs(v0).max() + np.abs(a0).max() * abs(tf)
         np.testing.assert_allclose(v[1], 0.0, atol=1e-13 * scale)      # at rest at tf
         np.testing.assert_allclose(a[1], 0.0, atol=1e-12 * scale / abs(tf))
-        np.testing.assert_allclose(d[2], d[1], atol=1e-15)            # held beyond tf
+        np.testing.assert_allclose(d[2], d[1], atol=CLOSED_FORM)            # held beyond tf
         # displacement is the integral of the velocity (trapezoid on a fine grid)
         tt = np.linspace(0.0, tf, 20001)
         _, vv, _ = ramp_profile(v0, a0, tf, tt)
@@ -84,7 +85,7 @@ def test_ramp_profile_boundary_conditions(seed: int) -> None:
 
 def test_ramp_coefficients_closed_form() -> None:
     b2, b3 = ramp_coefficients(1.0, 0.0, 1.0)
-    assert (float(b2), float(b3)) == pytest.approx((-3.0, 2.0), abs=1e-15)  # 1 - 3t^2 + 2t^3
+    assert (float(b2), float(b3)) == pytest.approx((-3.0, 2.0), abs=CLOSED_FORM)  # 1 - 3t^2 + 2t^3
     with pytest.raises(ValueError, match="non-zero"):
         ramp_coefficients(1.0, 0.0, 0.0)
 

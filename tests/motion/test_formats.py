@@ -16,6 +16,7 @@ from humrep_lab.errors import InputFormatError
 from humrep_lab.geometry import exp_so3, make_pose, rot_z
 from humrep_lab.motion.formats import seed, table, v3d
 from humrep_lab.motion.trajectory import Trajectory
+from tests.tolerances import CLOSED_FORM
 
 V3D_NAME = "UEK_015_JJ_free_01._V3D.c3d.txt"
 
@@ -276,12 +277,12 @@ def test_tool_frames_xyzwpr_and_xml(tmp_path: Path, rng: np.random.Generator) ->
     assert np.abs(seed.read_tool_frames_xyzwpr(tmp_path / "tf.csv") - T).max() < 1e-12
     (tmp_path / "raw.csv").write_text("100,0,50,0,0,90\n")  # no header, mm and deg
     T1 = seed.read_tool_frames_xyzwpr(tmp_path / "raw.csv")[0]
-    assert np.abs(T1[:3, 3] - [0.1, 0.0, 0.05]).max() < 1e-15
-    assert np.abs(T1[:3, 0] - [0.0, 1.0, 0.0]).max() < 1e-15
+    assert np.abs(T1[:3, 3] - [0.1, 0.0, 0.05]).max() < CLOSED_FORM
+    assert np.abs(T1[:3, 0] - [0.0, 1.0, 0.0]).max() < CLOSED_FORM
     (tmp_path / "t.toolframe.xml").write_text(
         "<HumerusToolframe>\n <x>100</x><y>0</y><z>50</z>\n <w>0</w><p>0</p><r>90</r>\n"
         "</HumerusToolframe>\n")
-    assert np.abs(seed.read_tool_frame_xml(tmp_path / "t.toolframe.xml") - T1).max() < 1e-15
+    assert np.abs(seed.read_tool_frame_xml(tmp_path / "t.toolframe.xml") - T1).max() < CLOSED_FORM
     (tmp_path / "bad.xml").write_text("<HumerusToolframe>\n<x>1</x>\n<y>2\n")
     _raises_at(lambda: seed.read_tool_frame_xml(tmp_path / "bad.xml"), match="XML")
     (tmp_path / "bad2.xml").write_text("<a><x>1</x><y>0</y><z>0</z>\n<w>q</w><p>0</p><r>0</r></a>")

@@ -16,6 +16,7 @@ from humrep_lab.motion.smoothing import (
     smooth_gaussian,
 )
 from humrep_lab.motion.trajectory import Trajectory
+from tests.tolerances import CLOSED_FORM
 
 FS = 200.0
 
@@ -49,7 +50,7 @@ def test_gaussian_kernel_sums_to_one_and_sigma_is_w_over_5(w: int) -> None:
         sigma = np.sqrt(-1.0 / (2.0 * np.log(g[c + 1] / g[c])))
         assert sigma == pytest.approx(w / 5.0, rel=1e-12)
     if w % 2:
-        np.testing.assert_allclose(g, g[::-1], atol=1e-16)   # symmetric: zero phase
+        np.testing.assert_allclose(g, g[::-1], atol=CLOSED_FORM)  # symmetric: zero phase
     else:
         assert g[0] == pytest.approx(g[-2] * np.exp(-0.5 * ((c ** 2 - (c - 2) ** 2)
                                                              / (w / 5) ** 2)), rel=1e-12)

@@ -11,6 +11,7 @@ from humrep_lab.geometry import log_so3
 from humrep_lab.robot import fanuc_to_urdf, fk, jacobian, m20ia
 from humrep_lab.robot.kinematics import joint_frames
 from humrep_lab.robot.reference import pinocchio_fk, pinocchio_model
+from tests.tolerances import FK_CHAIN
 
 MODEL = m20ia()
 
@@ -49,7 +50,7 @@ def test_fk_shapes_and_tip_offset(rng):
     assert fk(MODEL, np.zeros((0, 6))).shape == (0, 4, 4)
     tip = np.eye(4)
     tip[:3, 3] = [0.0, 0.05, 0.2]
-    np.testing.assert_allclose(fk(MODEL, q, tip), fk(MODEL, q) @ tip, atol=1e-15)
+    np.testing.assert_allclose(fk(MODEL, q, tip), fk(MODEL, q) @ tip, atol=FK_CHAIN)
     with pytest.raises(ValueError, match=r"q: expected \(\.\.\., 6\)"):
         fk(MODEL, np.zeros(5))
 
@@ -66,8 +67,8 @@ def test_joint_frames_last_entry_is_fk(rng):
     q = random_joints(rng, 50)
     Rs, ps = joint_frames(MODEL, q)
     T = fk(MODEL, q)
-    np.testing.assert_allclose(Rs[:, 6], T[:, :3, :3], atol=1e-14)
-    np.testing.assert_allclose(ps[:, 6], T[:, :3, 3], atol=1e-14)
+    np.testing.assert_allclose(Rs[:, 6], T[:, :3, :3], atol=FK_CHAIN)
+    np.testing.assert_allclose(ps[:, 6], T[:, :3, 3], atol=FK_CHAIN)
 
 
 @pytest.mark.parametrize(

@@ -18,6 +18,7 @@ from humrep_lab.robot import (
 )
 from humrep_lab.robot.model import parse_urdf_chain
 from humrep_lab.robot.reference import pinocchio_model
+from tests.tolerances import CLOSED_FORM
 
 MODEL = m20ia()
 
@@ -45,9 +46,9 @@ def test_controller_limits_are_the_manual_ranges():
 def test_j2_j3_coupling_round_trip(rng):
     q = rng.normal(size=(100, 6))
     j = urdf_to_fanuc(q)
-    np.testing.assert_allclose(j[:, 2], q[:, 2] - q[:, 1], atol=1e-15)
+    np.testing.assert_allclose(j[:, 2], q[:, 2] - q[:, 1], atol=CLOSED_FORM)
     np.testing.assert_array_equal(j[:, [0, 1, 3, 4, 5]], q[:, [0, 1, 3, 4, 5]])
-    np.testing.assert_allclose(fanuc_to_urdf(j), q, atol=1e-15)
+    np.testing.assert_allclose(fanuc_to_urdf(j), q, atol=CLOSED_FORM)
     q_before = q.copy()
     urdf_to_fanuc(q)
     np.testing.assert_array_equal(q, q_before)   # inputs are never modified

@@ -10,6 +10,7 @@ import pytest
 from humrep_lab.cli import main
 from humrep_lab.robot import fanuc_to_urdf, fk, m20ia
 from instruments.fanuc.units import to_xyzwpr
+from tests.tolerances import FK_CHAIN
 
 
 def run(capsys, *argv: str) -> tuple[int, str, str]:
@@ -31,7 +32,7 @@ def test_fk_fanuc_degrees_and_negative_values(capsys):
     assert code == 0
     T = np.array(json.loads(out)["T_base_tool0"])
     q = fanuc_to_urdf(np.radians([-10, 30, -30, 20, -45, 90]))
-    np.testing.assert_allclose(T, fk(m20ia(), q), atol=1e-14)
+    np.testing.assert_allclose(T, fk(m20ia(), q), atol=FK_CHAIN)
 
 
 def test_ik_solutions_reproduce_the_pose(capsys):

@@ -14,6 +14,7 @@ from scipy.spatial.transform import Rotation
 import instruments.fanuc.units
 from humrep_lab.geometry import is_rigid, make_pose, rot_x, rot_y, rot_z
 from instruments.fanuc.units import from_xyzwpr, to_xyzwpr
+from tests.tolerances import CHAIN, CLOSED_FORM
 
 C, S = np.cos(np.radians(30.0)), np.sin(np.radians(30.0))
 
@@ -27,7 +28,7 @@ def random_xyzwpr(rng: np.random.Generator, n: int, max_p: float = 89.0) -> np.n
     ])
 
 
-def assert_same_pose(A: np.ndarray, B: np.ndarray, atol: float = 1e-14) -> None:
+def assert_same_pose(A: np.ndarray, B: np.ndarray, atol: float = CHAIN) -> None:
     assert_allclose(A[..., :3, :3], B[..., :3, :3], rtol=0, atol=atol)
     assert_allclose(A[..., :3, 3], B[..., :3, 3], rtol=0, atol=1e-12)   # metres
     assert_allclose(A[..., 3, :], B[..., 3, :], rtol=0, atol=0)
@@ -39,25 +40,25 @@ def assert_same_pose(A: np.ndarray, B: np.ndarray, atol: float = 1e-14) -> None:
 def test_w_90_only():
     """W = 90: about fixed x. x stays, y -> z, z -> -y."""
     T = from_xyzwpr([0.0, 0.0, 0.0, 90.0, 0.0, 0.0])
-    assert_allclose(T[:3, 0], [1, 0, 0], rtol=0, atol=1e-15)
-    assert_allclose(T[:3, 1], [0, 0, 1], rtol=0, atol=1e-15)
-    assert_allclose(T[:3, 2], [0, -1, 0], rtol=0, atol=1e-15)
+    assert_allclose(T[:3, 0], [1, 0, 0], rtol=0, atol=CLOSED_FORM)
+    assert_allclose(T[:3, 1], [0, 0, 1], rtol=0, atol=CLOSED_FORM)
+    assert_allclose(T[:3, 2], [0, -1, 0], rtol=0, atol=CLOSED_FORM)
 
 
 def test_p_90_only():
     """P = 90: about fixed y. x -> -z, y stays, z -> x."""
     T = from_xyzwpr([0.0, 0.0, 0.0, 0.0, 90.0, 0.0])
-    assert_allclose(T[:3, 0], [0, 0, -1], rtol=0, atol=1e-15)
-    assert_allclose(T[:3, 1], [0, 1, 0], rtol=0, atol=1e-15)
-    assert_allclose(T[:3, 2], [1, 0, 0], rtol=0, atol=1e-15)
+    assert_allclose(T[:3, 0], [0, 0, -1], rtol=0, atol=CLOSED_FORM)
+    assert_allclose(T[:3, 1], [0, 1, 0], rtol=0, atol=CLOSED_FORM)
+    assert_allclose(T[:3, 2], [1, 0, 0], rtol=0, atol=CLOSED_FORM)
 
 
 def test_r_90_only():
     """R = 90: about fixed z. x -> y, y -> -x, z stays."""
     T = from_xyzwpr([0.0, 0.0, 0.0, 0.0, 0.0, 90.0])
-    assert_allclose(T[:3, 0], [0, 1, 0], rtol=0, atol=1e-15)
-    assert_allclose(T[:3, 1], [-1, 0, 0], rtol=0, atol=1e-15)
-    assert_allclose(T[:3, 2], [0, 0, 1], rtol=0, atol=1e-15)
+    assert_allclose(T[:3, 0], [0, 1, 0], rtol=0, atol=CLOSED_FORM)
+    assert_allclose(T[:3, 1], [-1, 0, 0], rtol=0, atol=CLOSED_FORM)
+    assert_allclose(T[:3, 2], [0, 0, 1], rtol=0, atol=CLOSED_FORM)
 
 
 def test_fixed_axes_order():
@@ -68,13 +69,13 @@ def test_fixed_axes_order():
     """
     T = from_xyzwpr([0.0, 0.0, 0.0, 90.0, 0.0, 90.0])
     assert_allclose(T[:3, :3], np.column_stack([[0, 1, 0], [0, 0, 1], [1, 0, 0]]),
-                    rtol=0, atol=1e-15)
+                    rtol=0, atol=CLOSED_FORM)
 
 
 def test_translation_is_mm_to_m_and_30_deg_values():
     T = from_xyzwpr([1200.0, -350.5, 0.25, 0.0, 0.0, 30.0])
-    assert_allclose(T[:3, 3], [1.2, -0.3505, 0.00025], rtol=0, atol=1e-16)
-    assert_allclose(T[:3, :3], [[C, -S, 0], [S, C, 0], [0, 0, 1]], rtol=0, atol=1e-15)
+    assert_allclose(T[:3, 3], [1.2, -0.3505, 0.00025], rtol=0, atol=CLOSED_FORM)
+    assert_allclose(T[:3, :3], [[C, -S, 0], [S, C, 0], [0, 0, 1]], rtol=0, atol=CLOSED_FORM)
     assert_allclose(T[3], [0, 0, 0, 1], atol=0)
     assert_allclose(to_xyzwpr(T), [1200.0, -350.5, 0.25, 0.0, 0.0, 30.0], rtol=0, atol=1e-12)
 
@@ -94,11 +95,11 @@ def test_from_xyzwpr_matches_independent_forms(rng):
     v = random_xyzwpr(rng, 300, max_p=180.0)
     T = from_xyzwpr(v)
     w, p, r = np.radians(v[:, 3:]).T
-    assert_allclose(T[:, :3, :3], rot_z(r) @ rot_y(p) @ rot_x(w), rtol=0, atol=2e-15)
+    assert_allclose(T[:, :3, :3], rot_z(r) @ rot_y(p) @ rot_x(w), rtol=0, atol=CLOSED_FORM)
     ref = Rotation.from_euler("ZYX", np.radians(v[:, [5, 4, 3]])).as_matrix()  # intrinsic z-y'-x''
-    assert_allclose(T[:, :3, :3], ref, rtol=0, atol=2e-15)
+    assert_allclose(T[:, :3, :3], ref, rtol=0, atol=CLOSED_FORM)
     assert_allclose(T[:, :3, 3], v[:, :3] / 1000.0, rtol=0, atol=0)
-    assert is_rigid(T, tol=1e-14).all()
+    assert is_rigid(T, tol=CHAIN).all()
 
 
 # --- round trips -----------------------------------------------------------------------------
@@ -113,7 +114,7 @@ def test_round_trip_away_from_gimbal_lock(rng):
 
 def test_round_trip_from_poses(rng):
     T = make_pose(Rotation.random(2000, rng=rng).as_matrix(), rng.normal(size=(2000, 3)))
-    assert_same_pose(from_xyzwpr(to_xyzwpr(T)), T, atol=2e-15)
+    assert_same_pose(from_xyzwpr(to_xyzwpr(T)), T, atol=CLOSED_FORM)
 
 
 @pytest.mark.parametrize("p", [90.0, -90.0])
@@ -124,7 +125,7 @@ def test_gimbal_lock_is_pose_equivalent(rng, p):
     back = to_xyzwpr(T)
     assert_allclose(back[:, 4], p, rtol=0, atol=1e-12)
     assert_allclose(back[:, 5], 0.0, rtol=0, atol=0)          # documented: R returned as 0
-    assert_same_pose(from_xyzwpr(back), T, atol=2e-15)
+    assert_same_pose(from_xyzwpr(back), T, atol=CLOSED_FORM)
     # only W - R (P = +90) or W + R (P = -90) is defined
     combo = v[:, 3] - v[:, 5] if p > 0 else v[:, 3] + v[:, 5]
     assert_allclose(np.cos(np.radians(back[:, 3] - combo)), 1.0, rtol=0, atol=1e-12)
@@ -154,10 +155,10 @@ def test_angle_ranges(rng):
     for v in ([0, 0, 0, 180.0, 0, 180.0], [0, 0, 0, -180.0, 0, -180.0]):
         back = to_xyzwpr(from_xyzwpr(v))
         assert_allclose(np.abs(back[3:]), [180.0, 0.0, 180.0], rtol=0, atol=1e-12)
-        assert_same_pose(from_xyzwpr(back), from_xyzwpr(v), atol=1e-15)
+        assert_same_pose(from_xyzwpr(back), from_xyzwpr(v), atol=CLOSED_FORM)
     # a wrapped input angle means the same pose
     assert_same_pose(from_xyzwpr([1, 2, 3, 370.0, 10.0, -350.0]),
-                     from_xyzwpr([1, 2, 3, 10.0, 10.0, 10.0]), atol=1e-15)
+                     from_xyzwpr([1, 2, 3, 10.0, 10.0, 10.0]), atol=CLOSED_FORM)
 
 
 # --- shapes, bad input, NaN, copies ----------------------------------------------------------

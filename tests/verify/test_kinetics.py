@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from humrep_lab.errors import InputFormatError, KinematicsError
-from humrep_lab.geometry import exp_so3, make_pose, rot_y, rot_z
+from humrep_lab.geometry import exp_so3, make_pose, rot_y, rot_z, vee
 from humrep_lab.motion.activities import Activity, window
 from humrep_lab.motion.io import read_trajectory
 from humrep_lab.motion.kinematics import kinematics, resample
@@ -24,6 +23,7 @@ from humrep_lab.verify.kinetics import (
     kinetic_errors,
     trajectory_loads,
 )
+from tests.tolerances import CHAIN, CLOSED_FORM
 
 L = 0.3          # humerus length for the model-number tests, m
 G = 9.81
@@ -64,11 +64,11 @@ def test_elbow_flexion_per_activity(activity: str, deg: float) -> None:
 def test_com_straight_arm_and_jug() -> None:
     m = ProsthesisModel(L, elbow_flexion=0.0)
     z = (PYLON_MASS * LP / 2 + MF * (LP + LF / 2) + MH * (LP + LF + LH / 2)) / m.mass
-    assert np.allclose(m.com, [0, 0, -z], atol=1e-15)
-    assert np.allclose(m.com_from_gh, [0, 0, -z - 0.25 * L], atol=1e-15)
+    assert np.allclose(m.com, [0, 0, -z], atol=CLOSED_FORM)
+    assert np.allclose(m.com_from_gh, [0, 0, -z - 0.25 * L], atol=CLOSED_FORM)
     jl = ProsthesisModel.for_activity("JL", L)
     zj = (z * m.mass + MJ * (LP + LF + LH / 2 + WJ / 2)) / jl.mass
-    assert np.allclose(jl.com, [0, 0, -zj], atol=1e-15)
+    assert np.allclose(jl.com, [0, 0, -zj], atol=CLOSED_FORM)
 
 
 def test_com_flexed_lies_anterior() -> None:
@@ -86,8 +86,8 @@ def test_inertia_matches_pinocchio_composition(activity: str) -> None:
         total = total + pin.SE3(s.R, s.com).act(cyl)
     inertia = m.inertia
     assert total.mass == pytest.approx(m.mass, rel=1e-14)
-    assert np.allclose(total.lever, m.com, atol=1e-14)
-    assert np.allclose(total.inertia, inertia, rtol=1e-12, atol=1e-15)
+    assert np.allclose(total.lever, m.com, atol=CHAIN)
+    assert np.allclose(total.inertia, inertia, rtol=1e-12, atol=CLOSED_FORM)
     assert np.allclose(inertia, inertia.T) and np.all(np.linalg.eigvalsh(inertia) > 0)
     assert np.all(np.linalg.eigvalsh(m.inertia_interface) > 0)
 
@@ -254,22 +254,48 @@ def test_input_errors() -> None:
 
 
 # -- real data -------------------------------------------------------------------------------
-def test_cmu_jumping_jacks_peak_loads(realdata: Path) -> None:
-    path = realdata / "cmu-jumpingjacks" / "14_14.amc"
-    if not path.exists():
-        pytest.skip(f"{path} not found")
-    traj = smooth_gaussian(resample(window(read_trajectory(path), 0.0, 3.8), 200.0))
+def _independent_loads(traj: Trajectory, m: ProsthesisModel) -> tuple[np.ndarray, np.ndarray]:
+    """(force, moment) in humerus axes at frames 2..N-3 by a second, independent route: ω_body
+    from central differences of the rotation matrices (skew part of Rᵀ dR/dt), α_body and the
+    GH acceleration by central/second differences, then Newton–Euler written out here."""
+    h = float(np.mean(np.diff(traj.times)))
+    R, p = traj.T_lab_humerus[:, :3, :3], traj.T_lab_humerus[:, :3, 3]
+    Wb = np.swapaxes(R[1:-1], 1, 2) @ ((R[2:] - R[:-2]) / (2 * h))
+    w = vee(0.5 * (Wb - np.swapaxes(Wb, 1, 2)))
+    alpha = (w[2:] - w[:-2]) / (2 * h)
+    a_lab = (p[2:] - 2 * p[1:-1] + p[:-2]) / h**2
+    Rc, w = R[2:-2], w[1:-1]
+    a_body = np.einsum("nji,nj->ni", Rc, a_lab[1:-1])
+    r = m.interface_offset + m.com
+    a_com = a_body + np.cross(alpha, r) + np.cross(w, np.cross(w, r))
+    force = m.mass * (a_com + m.g * Rc[:, 2, :])
+    moment = alpha @ m.inertia + np.cross(w, w @ m.inertia) + np.cross(m.com, force)
+    return force, moment
+
+
+def test_cmu_jumping_jacks_peak_loads() -> None:
+    """The bundled CMU 14_14 jumping jacks (0-3.8 s, 200 Hz, smoothed): peak loads against the
+    independent route above. Both differentiate with second-order schemes whose truncation
+    error is ≈ (2π f h)²/6 of a component at f; the smoothed trial holds nothing above ≈ 6 Hz,
+    so at h = 5 ms the two peaks agree to (2π·6·0.005)²/6 ≈ 0.6 %: asserted at 1 %.
+    (Measured 0.06 % for the bending peak of 20.9 N·m.)"""
+    from humrep_lab.demo import bundled_trial
+
+    traj = smooth_gaussian(resample(window(read_trajectory(bundled_trial(), side="right"),
+                                           0.0, 3.8), 200.0))
     assert traj.humerus_length is not None
     m = ProsthesisModel.for_activity(Activity.JJ, traj.humerus_length)
     loads = interface_loads(traj.times, traj.T_lab_humerus, m)
     pk = loads.peaks()
-    print(f"CMU 14_14 JJ (L = {traj.humerus_length:.3f} m, m = {m.mass:.3f} kg): "
-          f"peak axial {pk['axial_force_peak']:.1f} N, bending {pk['bending_moment_max']:.1f} "
-          f"N·m, torsion {pk['torsional_moment_peak']:.1f} N·m")
-    # Above the static weight, below Drew et al.'s peaks across activities (175 N, 58, 57 N·m)
+    force, moment = _independent_loads(traj, m)
+    assert pk["bending_moment_max"] == pytest.approx(
+        np.hypot(moment[:, 0], moment[:, 1]).max(), rel=0.01)
+    assert pk["torsional_moment_peak"] == pytest.approx(np.abs(moment[:, 2]).max(), rel=0.01)
+    assert pk["axial_force_peak"] == pytest.approx(np.abs(force[:, 2]).max(), rel=0.01)
+    # and physically plausible: above the static weight, below Drew et al.'s peaks across
+    # activities (175 N, 58, 57 N·m)
     assert m.mass * G < pk["axial_force_peak"] < 175.0
-    assert 1.0 < pk["bending_moment_max"] < 58.0
-    assert 0.5 < pk["torsional_moment_peak"] < 57.0
+    assert pk["bending_moment_max"] < 58.0 and pk["torsional_moment_peak"] < 57.0
     assert np.all(np.isfinite(loads.force_body)) and np.all(np.isfinite(loads.moment_body))
 
 
