@@ -35,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     from humrep_lab.mapping import cli as mapping_cli
     from humrep_lab.motion import cli as motion_cli
     from humrep_lab.program import cli as program_cli
+    from humrep_lab.recording import cli as recording_cli
     from humrep_lab.robot import cli as robot_cli
     from humrep_lab.session import cli as session_cli
     from humrep_lab.tui import cli as tui_cli
@@ -54,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     program_cli.register(sub)
     verify_cli.register(sub)
     report_cli.register(sub)
+    recording_cli.register(sub)
     demo.register(sub)
     session_cli.register(sub)
     tui_cli.register(sub)

@@ -257,12 +257,36 @@ def _unf(x: float | None) -> float:
     return math.nan if x is None else float(x)
 
 
-def quat_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (x, y, z, w), w ≥ 0, of a rotation matrix (Shepperd's method)."""
-    from scipy.spatial.transform import Rotation
+def quat_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Unit quaternion (x, y, z, w), w >= 0, of one rotation matrix (Shepperd's method: the
+    largest of 1 + trace and the diagonal terms is the pivot, so no catastrophic division)."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(R, dtype=float).tolist()
+    tr = m00 + m11 + m22
+    k = max(range(4), key=lambda i: (tr, m00, m11, m22)[i])
+    if k == 0:
+        r = math.sqrt(1.0 + tr) * 2.0
+        x, y, z, w = (m21 - m12) / r, (m02 - m20) / r, (m10 - m01) / r, 0.25 * r
+    elif k == 1:
+        r = math.sqrt(1.0 + m00 - m11 - m22) * 2.0
+        x, y, z, w = 0.25 * r, (m01 + m10) / r, (m02 + m20) / r, (m21 - m12) / r
+    elif k == 2:
+        r = math.sqrt(1.0 + m11 - m00 - m22) * 2.0
+        x, y, z, w = (m01 + m10) / r, 0.25 * r, (m12 + m21) / r, (m02 - m20) / r
+    else:
+        r = math.sqrt(1.0 + m22 - m00 - m11) * 2.0
+        x, y, z, w = (m02 + m20) / r, (m12 + m21) / r, 0.25 * r, (m10 - m01) / r
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    sgn = -1.0 if w < 0 else 1.0
+    return x * sgn / n, y * sgn / n, z * sgn / n, w * sgn / n
 
-    q = Rotation.from_matrix(R).as_quat()
-    return q if q[3] >= 0 else -q
+
+def matrix_from_quat(x: float, y: float, z: float, w: float) -> np.ndarray:
+    """Rotation matrix of a quaternion (x, y, z, w), normalised first."""
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 def pose_from_matrix(T: np.ndarray) -> dict:
@@ -276,12 +300,10 @@ def pose_from_matrix(T: np.ndarray) -> dict:
 def matrix_from_pose(pose: Mapping[str, Any]) -> np.ndarray:
     """4×4 from a Foxglove pose/transform dict (position or translation, orientation or
     rotation)."""
-    from scipy.spatial.transform import Rotation
-
     p = pose.get("position", pose.get("translation"))
     o = pose.get("orientation", pose.get("rotation"))
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat([o["x"], o["y"], o["z"], o["w"]]).as_matrix()
+    T[:3, :3] = matrix_from_quat(o["x"], o["y"], o["z"], o["w"])
     T[:3, 3] = [p["x"], p["y"], p["z"]]
     return T
 
@@ -303,12 +325,14 @@ class Encoded:
     data: bytes
 
 
-def _dump(doc: dict) -> bytes:
+def _dump(doc: dict | str) -> bytes:
+    if isinstance(doc, str):
+        return doc.encode()
     return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
 
 
-def _msg(key: str, t_host: float, t_dev: float, seq: int, doc: dict, topic: str | None = None
-         ) -> Encoded:
+def _msg(key: str, t_host: float, t_dev: float, seq: int, doc: dict | str,
+         topic: str | None = None) -> Encoded:
     t_pub = t_dev if math.isfinite(t_dev) else t_host
     return Encoded(key, topic or CHANNELS[key].topic, _ns(t_host), _ns(t_pub), int(seq),
                    _dump(doc))
@@ -321,33 +345,56 @@ def body_topic(name: str) -> str:
     return CHANNELS["body"].topic.format(name=name)
 
 
+# The hot paths (tracker frames, joint samples) format their JSON directly: repr() of a float
+# is the shortest string that parses back to the same float, so the file holds exact float64.
+def _j(x: float) -> str:
+    x = float(x)
+    return repr(x) if math.isfinite(x) else "null"
+
+
+def _stamp_json(t_s: float) -> str:
+    ns = _ns(t_s)
+    return f'{{"sec":{ns // 1_000_000_000},"nsec":{ns % 1_000_000_000}}}'
+
+
+_MARKERS_CONST = ('"frame_id":"OT","pose":' + json.dumps(_IDENTITY_POSE, separators=(",", ":"))
+                  + ',"point_stride":24,"fields":'
+                  + json.dumps(_XYZ_FIELDS, separators=(",", ":")))
+
+
 def encode_tracker_frame(fr: TrackerFrame) -> list[Encoded]:
     """The markers message and one pose message per determined rigid body of a frame."""
     m = np.ascontiguousarray(np.asarray(fr.markers_m, dtype="<f8").reshape(-1, 3))
-    flags = np.asarray(fr.marker_flags, dtype=np.int64).reshape(-1)
-    times = {"t_device_s": _f(fr.t_device_s), "t_host_s": float(fr.t_host_s)}
-    out = [_msg("markers", fr.t_host_s, fr.t_device_s, fr.frame_number, {
-        "timestamp": _stamp(fr.t_host_s), "frame_id": "OT", "pose": _IDENTITY_POSE,
-        "point_stride": 24, "fields": _XYZ_FIELDS,
-        "data": base64.b64encode(m.tobytes()).decode("ascii"),
-        "frame_number": int(fr.frame_number), **times, "marker_flags": flags.tolist()})]
+    flags = ",".join(map(str, np.asarray(fr.marker_flags, dtype=np.int64).reshape(-1).tolist()))
+    fn, th, td = int(fr.frame_number), float(fr.t_host_s), float(fr.t_device_s)
+    stamp = _stamp_json(th)
+    common = f'"frame_number":{fn},"t_device_s":{_j(td)},"t_host_s":{_j(th)}'
+    out = [_msg("markers", th, td, fn,
+                f'{{"timestamp":{stamp},{_MARKERS_CONST},"data":"'
+                f'{base64.b64encode(m.tobytes()).decode("ascii")}",{common},'
+                f'"marker_flags":[{flags}]}}')]
     for name, body in fr.bodies.items():
         T = np.asarray(body.T_OT_body, dtype=float)
         if not np.isfinite(T).all():
             continue                      # undetermined this frame: the reader fills NaN
-        out.append(_msg("body", fr.t_host_s, fr.t_device_s, fr.frame_number, {
-            "timestamp": _stamp(fr.t_host_s), "frame_id": "OT", "pose": pose_from_matrix(T),
-            "frame_number": int(fr.frame_number), **times,
-            "rms_error_m": _f(body.rms_error_m), "n_markers_used": int(body.n_markers_used)},
-            topic=body_topic(name)))
+        x, y, z, w = quat_from_matrix(T[:3, :3])
+        px, py, pz = T[:3, 3].tolist()
+        out.append(_msg("body", th, td, fn,
+                        f'{{"timestamp":{stamp},"frame_id":"OT","pose":{{"position":'
+                        f'{{"x":{_j(px)},"y":{_j(py)},"z":{_j(pz)}}},"orientation":'
+                        f'{{"x":{_j(x)},"y":{_j(y)},"z":{_j(z)},"w":{_j(w)}}}}},{common},'
+                        f'"rms_error_m":{_j(body.rms_error_m)},'
+                        f'"n_markers_used":{int(body.n_markers_used)}}}',
+                        topic=body_topic(name)))
     return out
 
 
 def encode_joint_samples(js: JointSamples) -> list[Encoded]:
     """One message per joint sample of a page."""
-    q = np.asarray(js.q, dtype=float).reshape(-1, 6)
-    return [_msg("joints", th, tc, s, {"seq": int(s), "t_device_s": _f(tc), "t_host_s": float(th),
-                                       "q": [float(v) for v in qi]})
+    q = np.asarray(js.q, dtype=float).reshape(-1, 6).tolist()
+    return [_msg("joints", th, tc, s,
+                 f'{{"seq":{int(s)},"t_device_s":{_j(tc)},"t_host_s":{_j(th)},'
+                 f'"q":[{",".join(map(_j, qi))}]}}')
             for s, tc, th, qi in zip(js.seq.tolist(), js.t_controller_s.tolist(),
                                      js.t_host_s.tolist(), q, strict=True)]
 
