@@ -33,10 +33,10 @@ FREQ = np.array([0.45, 0.6, 0.7, 0.9, 1.1, 0.8])
 PHASE = np.array([0.0, 1.0, 2.0, 0.5, 1.5, 2.5])
 
 
-def joints(tau: np.ndarray) -> np.ndarray:
-    """True joints (N, 6) rad at true times τ (N,) s."""
+def joints(tau: np.ndarray, motion: float = 1.0) -> np.ndarray:
+    """True joints (N, 6) rad at true times τ (N,) s (``motion`` scales the amplitudes)."""
     tau = np.asarray(tau, dtype=float)[:, None]
-    return Q0 + AMP * np.sin(2 * np.pi * FREQ * tau + PHASE)
+    return Q0 + motion * AMP * np.sin(2 * np.pi * FREQ * tau + PHASE)
 
 
 def _pose(rotvec, p) -> np.ndarray:
@@ -57,6 +57,8 @@ class LabTruth:
     robot_lag_s: float = 0.03
     noise_m: float = 5e-5
     noise_rad: float = np.radians(0.02)
+    motion: float = 1.0                     # 0: the robot stands still
+    ctrl_stamps_trigger: bool = True        # the controller stamps the trigger edge
     T_R_OT: np.ndarray = field(default_factory=lambda: _pose([0.1, -0.2, 2.9], [2.4, 0.3, 0.2]))
     T_EE_HS: np.ndarray = field(default_factory=lambda: _pose([0.0, 0.3, 0.0], [0.0, 0.02, 0.12]))
     T_HS_H: np.ndarray = field(default_factory=lambda: _pose([0.2, 0.0, 0.1], [0.0, 0.0, 0.15]))
@@ -81,16 +83,17 @@ def make_items(truth: LabTruth | None = None, seed: int = 7, page: int = 4,
     items: list[tuple[float, object]] = []
     # trigger: the box's host stamp, the controller's stamp of the same edge
     items.append((tr.host_trigger_s, TriggerEdge(0, tr.host_trigger_s)))
-    items.append((tr.host_trigger_s + tr.ctrl_latency_s,
-                  SyncEdge("controller", 0, tr.host_trigger_s + tr.ctrl_latency_s,
-                           tr.ctrl_offset_s)))
+    if tr.ctrl_stamps_trigger:
+        items.append((tr.host_trigger_s + tr.ctrl_latency_s,
+                      SyncEdge("controller", 0, tr.host_trigger_s + tr.ctrl_latency_s,
+                               tr.ctrl_offset_s)))
     items.append((tr.host_trigger_s, StaticTransform("R", "OT", tr.T_R_OT, tr.host_trigger_s)))
     # tracker frames
     n = int(tr.duration_s * tr.tracker_hz)
     k = np.arange(n)
     t_dev = k / tr.tracker_hz
     tau = t_dev / (1 + tr.tracker_drift)
-    T_OT_HS = inv(tr.T_R_OT) @ fk(model, joints(tau), tr.T_EE_HS)
+    T_OT_HS = inv(tr.T_R_OT) @ fk(model, joints(tau, tr.motion), tr.T_EE_HS)
     noise = make_pose(exp_so3(rng.normal(0, tr.noise_rad, (n, 3))),
                       rng.normal(0, tr.noise_m, (n, 3)))
     T_meas = T_OT_HS @ noise
@@ -117,7 +120,7 @@ def make_items(truth: LabTruth | None = None, seed: int = 7, page: int = 4,
     t_ctrl = np.arange(tr.ctrl_offset_s - 0.1, tr.ctrl_offset_s + tr.duration_s
                        * (1 + tr.ctrl_drift), tr.ctrl_period_s)
     tau_c = (t_ctrl - tr.ctrl_offset_s) / (1 + tr.ctrl_drift)
-    q = joints(tau_c)
+    q = joints(tau_c, tr.motion)
     th = tr.host_trigger_s + tau_c + tr.ctrl_latency_s + rng.exponential(0.001, len(t_ctrl))
     for s in range(0, len(t_ctrl), page):
         sl = slice(s, s + page)
@@ -136,7 +139,7 @@ def desired_trial_parquet(truth: LabTruth | None = None, rate_hz: float = 200.0)
 
     tr = truth or LabTruth()
     t = np.arange(0.2, tr.duration_s - 0.3, 1 / rate_hz)
-    T = inv(tr.T_R_MC) @ fk(m20ia(), joints(t + tr.robot_lag_s), tr.T_EE_H)
+    T = inv(tr.T_R_MC) @ fk(m20ia(), joints(t + tr.robot_lag_s, tr.motion), tr.T_EE_H)
     with tempfile.TemporaryDirectory() as d:
         p = Path(d) / "trial.parquet"
         write_trajectory(Trajectory(times=t - t[0], T_lab_humerus=T, activity="JJ",
