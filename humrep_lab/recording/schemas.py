@@ -22,6 +22,7 @@ Units and frames (SI): positions m, angles rad, times s. Tracker data are in the
 from __future__ import annotations
 
 import base64
+import functools
 import json
 import math
 from collections.abc import Callable, Mapping
@@ -262,7 +263,12 @@ def quat_from_matrix(R: np.ndarray) -> tuple[float, float, float, float]:
     largest of 1 + trace and the diagonal terms is the pivot, so no catastrophic division)."""
     (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = np.asarray(R, dtype=float).tolist()
     tr = m00 + m11 + m22
-    k = max(range(4), key=lambda i: (tr, m00, m11, m22)[i])
+    if tr >= m00 and tr >= m11 and tr >= m22:
+        k = 0
+    elif m00 >= m11 and m00 >= m22:
+        k = 1
+    else:
+        k = 2 if m11 >= m22 else 3
     if k == 0:
         r = math.sqrt(1.0 + tr) * 2.0
         x, y, z, w = (m21 - m12) / r, (m02 - m20) / r, (m10 - m01) / r, 0.25 * r
@@ -338,6 +344,7 @@ def _msg(key: str, t_host: float, t_dev: float, seq: int, doc: dict | str,
                    _dump(doc))
 
 
+@functools.lru_cache(maxsize=256)
 def body_topic(name: str) -> str:
     """Topic of rigid body ``name`` (letters, digits, ``_``, ``-``)."""
     if not name or not all(c.isalnum() or c in "_-" for c in name):
@@ -377,12 +384,12 @@ def encode_tracker_frame(fr: TrackerFrame) -> list[Encoded]:
         T = np.asarray(body.T_OT_body, dtype=float)
         if not np.isfinite(T).all():
             continue                      # undetermined this frame: the reader fills NaN
-        x, y, z, w = quat_from_matrix(T[:3, :3])
+        x, y, z, w = quat_from_matrix(T[:3, :3])      # finite: repr is exact JSON
         px, py, pz = T[:3, 3].tolist()
         out.append(_msg("body", th, td, fn,
                         f'{{"timestamp":{stamp},"frame_id":"OT","pose":{{"position":'
-                        f'{{"x":{_j(px)},"y":{_j(py)},"z":{_j(pz)}}},"orientation":'
-                        f'{{"x":{_j(x)},"y":{_j(y)},"z":{_j(z)},"w":{_j(w)}}}}},{common},'
+                        f'{{"x":{px!r},"y":{py!r},"z":{pz!r}}},"orientation":'
+                        f'{{"x":{x!r},"y":{y!r},"z":{z!r},"w":{w!r}}}}},{common},'
                         f'"rms_error_m":{_j(body.rms_error_m)},'
                         f'"n_markers_used":{int(body.n_markers_used)}}}',
                         topic=body_topic(name)))

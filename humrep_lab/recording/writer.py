@@ -61,12 +61,15 @@ PROFILE = "humrep"
 
 @dataclass(frozen=True)
 class RecorderSettings:
-    """``queue_items``: capacity of the bounded queue (records, a JointSamples page is one);
+    """``queue_items``: capacity of the bounded queue (records, a JointSamples page is one;
+    32768 ≈ 85 s of Certus frames at its maximum rate, 8.5 s at 10× — a disk stall's
+    reserve: records still queued are lost in a crash, so the crash bound holds while the
+    writer keeps up, which ``queue_high_water`` shows);
     ``flush_interval_s``: longest time written data stay in the process's buffer (the crash loss
     bound, with the queue's latency); ``fsync``: also fsync at each flush (power-loss safety,
     costs disk latency); ``buffer_bytes``: the file buffer."""
 
-    queue_items: int = 8192
+    queue_items: int = 32768
     flush_interval_s: float = 0.05
     fsync: bool = False
     buffer_bytes: int = 1 << 20

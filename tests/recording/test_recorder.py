@@ -5,12 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import mmap
-import os
-import signal
-import struct
-import subprocess
-import sys
 import threading
 from pathlib import Path
 
@@ -24,8 +18,8 @@ from humrep_lab.recording.writer import Recorder, RecorderSettings, part_path
 from instruments.fanuc.interface import ControllerStatus, JointSamples, ProgramState
 from instruments.optotrak.interface import RigidBodyPose, TrackerFrame
 from tests.fakes.capture_lab import LabTruth, attachments, make_items
+from tests.recording.crash_child import kill_run
 
-REPO = Path(__file__).resolve().parents[2]
 EPS = np.finfo(float).eps
 
 
@@ -214,39 +208,14 @@ def test_queue_overflow_is_counted_reported_and_recorded(tmp_path):
     assert cap.metadata["recorder_statistics"]["queue_capacity"] == 8
 
 
-def _kill_run(tmp_path: Path, run: int, target: int) -> tuple[int, float, int, Path]:
-    """Start the child, wait until it reports >= target records flushed, SIGKILL it.
-    Returns (records produced, host time of the last produced, last flushed report, part)."""
-    out = tmp_path / f"crash{run}.mcap"
-    state = tmp_path / f"state{run}"
-    state.write_bytes(bytes(16))
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    proc = subprocess.Popen([sys.executable, str(Path(__file__).with_name("crash_child.py")),
-                             str(out), str(state), "500"], stdout=subprocess.PIPE,
-                            stderr=subprocess.DEVNULL, env=env, text=True)
-    flushed = 0
-    try:
-        for line in proc.stdout:                     # events from the child, no sleeps
-            flushed = int(line.split()[1])
-            if flushed >= target:
-                break
-        os.kill(proc.pid, signal.SIGKILL)
-    finally:
-        proc.kill()
-        proc.wait(30)
-        proc.stdout.close()
-    with open(state, "rb") as f:
-        n, t_last = struct.unpack("<qd", mmap.mmap(f.fileno(), 16, access=mmap.ACCESS_READ)[:16])
-    return n, t_last, flushed, part_path(out)
-
-
 @pytest.mark.timeout(120)
 def test_kill_9_at_random_moments_loses_at_most_100_ms(tmp_path):
     from mcap.reader import make_reader
 
     rng = np.random.default_rng(16)
-    for run, target in enumerate(rng.integers(1, 400, 4)):
-        n, t_last, flushed, part = _kill_run(tmp_path, run, int(target))
+    for run, (target, phase) in enumerate(zip(rng.integers(1, 400, 4),
+                                              rng.uniform(0, 0.12, 4), strict=True)):
+        n, t_last, flushed, part = kill_run(tmp_path, run, int(target), float(phase))
         assert flushed >= target and part.exists()
         res = recover(part)
         assert not res.source_complete and res.out.name == f"crash{run}.mcap"
@@ -301,7 +270,7 @@ def _write(p: Path, b: bytes) -> Path:
 def test_cli_recover_and_info(tmp_path, capsys):
     from humrep_lab.cli import main
 
-    _, _, flushed, part = _kill_run(tmp_path, 9, 50)
+    _, _, flushed, part = kill_run(tmp_path, 9, 50)
     assert main(["record", "recover", str(part), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert doc["messages"] > 0 and not doc["source_complete"]
