@@ -180,13 +180,13 @@ def read_capture(path: str | Path) -> Capture:
     def messages():
         for m in sc.messages:
             ch = sc.channels.get(m.channel_id)
-            if ch is None or ch.message_encoding != "json":
+            if ch is None or ch.message_encoding not in ("json", "protobuf"):
                 continue
             try:
-                doc = json.loads(m.data)
-            except ValueError:
+                doc = S.decode_message(schema_of[m.channel_id], m.data)
+            except ValueError as exc:
                 raise RecordingError(f"{path}: message on {ch.topic} (sequence {m.sequence}) "
-                                     "is not JSON") from None
+                                     f"cannot be decoded ({exc})") from None
             yield ch.topic, schema_of[m.channel_id], doc
 
     meta = {m.name: S.decode_metadata(m.metadata) for m in sc.metadata}
@@ -212,7 +212,8 @@ def capture_from_items(items: Iterable[object], *, attachments: Mapping[str, byt
     def messages():
         for item in items:
             for m in S.encode(item):
-                yield m.topic, S.CHANNELS[m.key].schema, json.loads(m.data)
+                schema = S.CHANNELS[m.key].schema
+                yield m.topic, schema, S.decode_message(schema, m.data)
 
     return assemble(messages(), topics=topics, attachments=attachments or {},
                     metadata={k: S.decode_metadata(S.encode_metadata(v))

@@ -1,19 +1,21 @@
-"""The single definition of every capture channel: topic, JSON schema, units, frames, codec.
+"""The single definition of every capture channel: topic, schema, units, frames, codec.
 
 Everything the writer, the reader, the recovery and the rerun logger know about a channel comes
-from :data:`CHANNELS` (a test checks every encoded message against its schema). Messages are JSON
-(schema encoding ``jsonschema``): Foxglove's well-known names where one fits, so that Foxglove
-shows them without our code — ``foxglove.PoseInFrame`` for rigid-body poses, ``foxglove.PointCloud``
-for the raw markers (float64 x, y, z, base64), ``foxglove.FrameTransform`` for calibration
-transforms — and our own ``humrep.*`` schemas for joints, sync edges, session events, controller
-status and queue overflows.
+from :data:`CHANNELS` (a test checks every encoded message against its schema). Foxglove's
+well-known schemas where one fits, as **Protobuf** (the encoding both Foxglove and rerun's MCAP
+importer recognize; schemas built by :mod:`humrep_lab.recording.protobuf` from
+:data:`PROTO_TYPES`): ``foxglove.PoseInFrame`` for rigid-body poses, ``foxglove.PointCloud`` for
+the raw markers (float64 x, y, z), ``foxglove.FrameTransform`` for calibration transforms, each
+with our fields appended from number 100 (readers of the Foxglove schema skip them). Our own
+``humrep.*`` schemas (joints, sync edges, session events, controller status, queue overflows)
+are JSON Schema + JSON (:data:`SCHEMAS`).
 
 Times. Every message carries the device's own timestamp (``t_device_s``: tracker frame time,
 controller clock; NaN/null where the device has none) and the host receive time (``t_host_s``,
-``time.monotonic()`` of the recording process), both as exact float64 seconds in the JSON. The
-MCAP record's ``log_time`` is the host time in ns, ``publish_time`` the device time in ns (the
-host time when the device has none), ``sequence`` the tracker frame number / joint sample seq.
-Foxglove ``timestamp`` fields hold the host time, the one clock all channels share.
+``time.monotonic()`` of the recording process), both as exact float64 seconds. The MCAP record's
+``log_time`` is the host time in ns, ``publish_time`` the device time in ns (the host time when
+the device has none), ``sequence`` the tracker frame number / joint sample seq. Foxglove
+``timestamp`` fields hold the host time, the one clock all channels share.
 
 Units and frames (SI): positions m, angles rad, times s. Tracker data are in the tracker frame
 ``OT``; joints are URDF convention (rad); transforms are ``T_parent_child``.
@@ -21,7 +23,6 @@ Units and frames (SI): positions m, angles rad, times s. Tracker data are in the
 
 from __future__ import annotations
 
-import base64
 import functools
 import json
 import math
@@ -32,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from humrep_lab.errors import HumrepError
+from humrep_lab.recording import protobuf as pb
 from instruments.fanuc.interface import ControllerStatus, JointSamples, ProgramState
 from instruments.optotrak.interface import RigidBodyPose, TrackerFrame, TriggerEdge
 
@@ -105,18 +107,6 @@ _NUM = {"type": "number"}
 _INT = {"type": "integer"}
 _STR = {"type": "string"}
 _NUM_OR_NULL = {"type": ["number", "null"]}
-_TIMESTAMP = {"type": "object", "title": "time",
-              "properties": {"sec": {"type": "integer", "minimum": 0},
-                             "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
-              "required": ["sec", "nsec"]}
-_VEC3 = {"type": "object", "title": "foxglove.Vector3",
-         "properties": {"x": _NUM, "y": _NUM, "z": _NUM}, "required": ["x", "y", "z"]}
-_QUAT = {"type": "object", "title": "foxglove.Quaternion",
-         "properties": {"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM},
-         "required": ["x", "y", "z", "w"]}
-_POSE = {"type": "object", "title": "foxglove.Pose",
-         "properties": {"position": _VEC3, "orientation": _QUAT},
-         "required": ["position", "orientation"]}
 _TIMES = {"t_device_s": dict(_NUM_OR_NULL, description="device clock, s (null: none)"),
           "t_host_s": dict(_NUM, description="host receive time, time.monotonic(), s")}
 
@@ -128,33 +118,6 @@ def _schema(title: str, description: str, properties: dict, required: list[str])
 
 
 SCHEMAS: dict[str, dict] = {
-    "foxglove.PoseInFrame": _schema(
-        "foxglove.PoseInFrame", "A rigid body's pose in the tracker frame (Foxglove "
-        "PoseInFrame) plus the tracker's frame number, times and fit quality.",
-        {"timestamp": _TIMESTAMP, "frame_id": _STR, "pose": _POSE,
-         "frame_number": _INT, **_TIMES,
-         "rms_error_m": dict(_NUM_OR_NULL, description="marker fit residual, m"),
-         "n_markers_used": _INT},
-        ["timestamp", "frame_id", "pose", "frame_number", "t_device_s", "t_host_s"]),
-    "foxglove.PointCloud": _schema(
-        "foxglove.PointCloud", "The tracker's 3D markers of one frame (Foxglove PointCloud, "
-        "float64 x, y, z per marker, NaN where missing) plus frame number, times and flags.",
-        {"timestamp": _TIMESTAMP, "frame_id": _STR, "pose": _POSE,
-         "point_stride": _INT,
-         "fields": {"type": "array", "items": {
-             "type": "object", "title": "foxglove.PackedElementField",
-             "properties": {"name": _STR, "offset": _INT, "type": _INT},
-             "required": ["name", "offset", "type"]}},
-         "data": {"type": "string", "contentEncoding": "base64"},
-         "frame_number": _INT, **_TIMES,
-         "marker_flags": {"type": "array", "items": _INT}},
-        ["timestamp", "frame_id", "pose", "point_stride", "fields", "data", "frame_number",
-         "t_device_s", "t_host_s", "marker_flags"]),
-    "foxglove.FrameTransform": _schema(
-        "foxglove.FrameTransform", "A calibrated transform: the child frame in the parent.",
-        {"timestamp": _TIMESTAMP, "parent_frame_id": _STR, "child_frame_id": _STR,
-         "translation": _VEC3, "rotation": _QUAT, **_TIMES},
-        ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"]),
     "humrep.JointSample": _schema(
         "humrep.JointSample", "One joint sample of the controller's stream.",
         {"seq": _INT, **_TIMES,
@@ -181,6 +144,74 @@ SCHEMAS: dict[str, dict] = {
 }
 
 
+_FOX = "foxglove"
+PROTO_TYPES: dict[str, pb.MessageType] = {m.full_name: m for m in (
+    pb.MessageType("google.protobuf.Timestamp", "google/protobuf/timestamp.proto",
+                   (pb.Field("seconds", 1, "int64"), pb.Field("nanos", 2, "int32"))),
+    pb.MessageType("foxglove.Vector3", "foxglove/Vector3.proto",
+                   tuple(pb.Field(n, i + 1, "double") for i, n in enumerate("xyz"))),
+    pb.MessageType("foxglove.Quaternion", "foxglove/Quaternion.proto",
+                   tuple(pb.Field(n, i + 1, "double") for i, n in enumerate("xyzw"))),
+    pb.MessageType("foxglove.Pose", "foxglove/Pose.proto",
+                   (pb.Field("position", 1, "message", "foxglove.Vector3"),
+                    pb.Field("orientation", 2, "message", "foxglove.Quaternion")),
+                   imports=("foxglove/Quaternion.proto", "foxglove/Vector3.proto")),
+    pb.MessageType("foxglove.PackedElementField", "foxglove/PackedElementField.proto",
+                   (pb.Field("name", 1, "string"), pb.Field("offset", 2, "fixed32"),
+                    pb.Field("type", 3, "enum", "foxglove.PackedElementField.NumericType")),
+                   enums={"NumericType": {"UNKNOWN": 0, "UINT8": 1, "INT8": 2, "UINT16": 3,
+                                          "INT16": 4, "UINT32": 5, "INT32": 6, "FLOAT32": 7,
+                                          "FLOAT64": 8}}),
+    # Foxglove's fields, then ours from number 100 (device/host times, frame number, quality)
+    pb.MessageType("foxglove.PoseInFrame", "foxglove/PoseInFrame.proto",
+                   (pb.Field("timestamp", 1, "message", "google.protobuf.Timestamp"),
+                    pb.Field("frame_id", 2, "string"),
+                    pb.Field("pose", 3, "message", "foxglove.Pose"),
+                    pb.Field("frame_number", 100, "int64"),
+                    pb.Field("t_device_s", 101, "double"), pb.Field("t_host_s", 102, "double"),
+                    pb.Field("rms_error_m", 103, "double"),
+                    pb.Field("n_markers_used", 104, "int32")),
+                   imports=("foxglove/Pose.proto", "google/protobuf/timestamp.proto")),
+    pb.MessageType("foxglove.PointCloud", "foxglove/PointCloud.proto",
+                   (pb.Field("timestamp", 1, "message", "google.protobuf.Timestamp"),
+                    pb.Field("frame_id", 2, "string"),
+                    pb.Field("pose", 3, "message", "foxglove.Pose"),
+                    pb.Field("point_stride", 4, "fixed32"),
+                    pb.Field("fields", 5, "message", "foxglove.PackedElementField",
+                             repeated=True),
+                    pb.Field("data", 6, "bytes"),
+                    pb.Field("frame_number", 100, "int64"),
+                    pb.Field("t_device_s", 101, "double"), pb.Field("t_host_s", 102, "double"),
+                    pb.Field("marker_flags", 103, "bytes")),
+                   imports=("foxglove/PackedElementField.proto", "foxglove/Pose.proto",
+                            "google/protobuf/timestamp.proto")),
+    pb.MessageType("foxglove.FrameTransform", "foxglove/FrameTransform.proto",
+                   (pb.Field("timestamp", 1, "message", "google.protobuf.Timestamp"),
+                    pb.Field("parent_frame_id", 2, "string"),
+                    pb.Field("child_frame_id", 3, "string"),
+                    pb.Field("translation", 4, "message", "foxglove.Vector3"),
+                    pb.Field("rotation", 5, "message", "foxglove.Quaternion"),
+                    pb.Field("t_host_s", 102, "double")),
+                   imports=("foxglove/Quaternion.proto", "foxglove/Vector3.proto",
+                            "google/protobuf/timestamp.proto")),
+)}
+# what each Foxglove schema is, and what our added fields (>= 100) mean
+PROTO_DOCS = {
+    "foxglove.PoseInFrame": "a rigid body's pose T_OT_body (m); frame_number, t_device_s "
+                            "(tracker clock), t_host_s, rms_error_m (marker fit residual, m), "
+                            "n_markers_used",
+    "foxglove.PointCloud": "the tracker's markers of one frame, float64 x, y, z (m, NaN where "
+                           "missing); frame_number, t_device_s, t_host_s, marker_flags (uint8 "
+                           "per marker)",
+    "foxglove.FrameTransform": "a calibrated transform, child in parent (m); t_host_s",
+}
+
+
+def schema_encoding(name: str) -> str:
+    """``protobuf`` for the Foxglove schemas, ``jsonschema`` for ours."""
+    return "protobuf" if name in PROTO_TYPES else "jsonschema"
+
+
 @dataclass(frozen=True)
 class ChannelDef:
     """A channel: its topic (``{name}`` filled per rigid body), schema, units and frame."""
@@ -190,6 +221,10 @@ class ChannelDef:
     units: str
     frame: str
     description: str
+
+    @property
+    def message_encoding(self) -> str:
+        return "protobuf" if self.schema in PROTO_TYPES else "json"
 
     def metadata(self) -> dict[str, str]:
         """The MCAP channel metadata (the descriptor: units, frame, what it is)."""
@@ -233,19 +268,24 @@ def decode_metadata(data: Mapping[str, str]) -> dict[str, Any]:
 
 
 def schema_bytes(name: str) -> bytes:
-    """The JSON schema of ``name`` as registered in the file."""
+    """The schema of ``name`` as registered in the file: a FileDescriptorSet for the Foxglove
+    (protobuf) ones, the JSON schema for ours."""
+    if name in PROTO_TYPES:
+        return pb.file_descriptor_set(PROTO_TYPES, name)
     return json.dumps(SCHEMAS[name], sort_keys=True).encode()
+
+
+def decode_message(schema: str, data: bytes) -> dict[str, Any]:
+    """A message's document (protobuf or JSON by its schema), the same shape either way."""
+    if schema in PROTO_TYPES:
+        return pb.decode(PROTO_TYPES, schema, data)
+    return json.loads(data)
 
 
 # -- encoding -----------------------------------------------------------------------------------
 def _ns(t_s: float) -> int:
     """Seconds → uint64 ns (clamped at 0; MCAP times are unsigned)."""
     return max(0, round(t_s * 1e9)) if math.isfinite(t_s) else 0
-
-
-def _stamp(t_s: float) -> dict[str, int]:
-    ns = _ns(t_s)
-    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
 def _f(x: float) -> float | None:
@@ -332,6 +372,7 @@ class Encoded:
 
 
 def _dump(doc: dict | str) -> bytes:
+    """JSON bytes of a document (a str is already JSON)."""
     if isinstance(doc, str):
         return doc.encode()
     return json.dumps(doc, separators=(",", ":"), allow_nan=False).encode()
@@ -352,47 +393,45 @@ def body_topic(name: str) -> str:
     return CHANNELS["body"].topic.format(name=name)
 
 
-# The hot paths (tracker frames, joint samples) format their JSON directly: repr() of a float
-# is the shortest string that parses back to the same float, so the file holds exact float64.
+# The joint stream formats its JSON directly: repr() of a float is the shortest string that
+# parses back to the same float, so the file holds exact float64.
 def _j(x: float) -> str:
     x = float(x)
     return repr(x) if math.isfinite(x) else "null"
 
 
-def _stamp_json(t_s: float) -> str:
+def _pb_stamp(t_s: float) -> dict[str, int]:
     ns = _ns(t_s)
-    return f'{{"sec":{ns // 1_000_000_000},"nsec":{ns % 1_000_000_000}}}'
+    return {"seconds": ns // 1_000_000_000, "nanos": ns % 1_000_000_000}
 
 
-_MARKERS_CONST = ('"frame_id":"OT","pose":' + json.dumps(_IDENTITY_POSE, separators=(",", ":"))
-                  + ',"point_stride":24,"fields":'
-                  + json.dumps(_XYZ_FIELDS, separators=(",", ":")))
+def _pb(schema: str, doc: Mapping[str, Any]) -> bytes:
+    return pb.encode(PROTO_TYPES, schema, doc)
 
 
 def encode_tracker_frame(fr: TrackerFrame) -> list[Encoded]:
-    """The markers message and one pose message per determined rigid body of a frame."""
+    """The markers message and one pose message per determined rigid body of a frame
+    (Foxglove protobuf: doubles are fixed64, NaN and every bit survive)."""
     m = np.ascontiguousarray(np.asarray(fr.markers_m, dtype="<f8").reshape(-1, 3))
-    flags = ",".join(map(str, np.asarray(fr.marker_flags, dtype=np.int64).reshape(-1).tolist()))
+    flags = np.asarray(fr.marker_flags).astype(np.uint8).reshape(-1).tobytes()
     fn, th, td = int(fr.frame_number), float(fr.t_host_s), float(fr.t_device_s)
-    stamp = _stamp_json(th)
-    common = f'"frame_number":{fn},"t_device_s":{_j(td)},"t_host_s":{_j(th)}'
-    out = [_msg("markers", th, td, fn,
-                f'{{"timestamp":{stamp},{_MARKERS_CONST},"data":"'
-                f'{base64.b64encode(m.tobytes()).decode("ascii")}",{common},'
-                f'"marker_flags":[{flags}]}}')]
+    stamp = _pb_stamp(th)
+    pub = _ns(td if math.isfinite(td) else th)
+    out = [Encoded("markers", CHANNELS["markers"].topic, _ns(th), pub, fn, _pb(
+        "foxglove.PointCloud", {"timestamp": stamp, "frame_id": "OT", "pose": _IDENTITY_POSE,
+                                "point_stride": 24, "fields": _XYZ_FIELDS, "data": m.tobytes(),
+                                "frame_number": fn, "t_device_s": td, "t_host_s": th,
+                                "marker_flags": flags}))]
     for name, body in fr.bodies.items():
         T = np.asarray(body.T_OT_body, dtype=float)
         if not np.isfinite(T).all():
             continue                      # undetermined this frame: the reader fills NaN
-        x, y, z, w = quat_from_matrix(T[:3, :3])      # finite: repr is exact JSON
-        px, py, pz = T[:3, 3].tolist()
-        out.append(_msg("body", th, td, fn,
-                        f'{{"timestamp":{stamp},"frame_id":"OT","pose":{{"position":'
-                        f'{{"x":{px!r},"y":{py!r},"z":{pz!r}}},"orientation":'
-                        f'{{"x":{x!r},"y":{y!r},"z":{z!r},"w":{w!r}}}}},{common},'
-                        f'"rms_error_m":{_j(body.rms_error_m)},'
-                        f'"n_markers_used":{int(body.n_markers_used)}}}',
-                        topic=body_topic(name)))
+        out.append(Encoded("body", body_topic(name), _ns(th), pub, fn, _pb(
+            "foxglove.PoseInFrame", {"timestamp": stamp, "frame_id": "OT",
+                                     "pose": pose_from_matrix(T), "frame_number": fn,
+                                     "t_device_s": td, "t_host_s": th,
+                                     "rms_error_m": float(body.rms_error_m),
+                                     "n_markers_used": int(body.n_markers_used)})))
     return out
 
 
@@ -431,12 +470,12 @@ def encode_status(st: StatusSample) -> list[Encoded]:
 
 
 def encode_transform(tr: StaticTransform) -> list[Encoded]:
-    T = np.asarray(tr.T_parent_child, dtype=float)
-    pose = pose_from_matrix(T)
-    return [_msg("tf", tr.t_host_s, math.nan, 0, {
-        "timestamp": _stamp(tr.t_host_s), "parent_frame_id": tr.parent,
-        "child_frame_id": tr.child, "translation": pose["position"],
-        "rotation": pose["orientation"], "t_device_s": None, "t_host_s": float(tr.t_host_s)})]
+    pose = pose_from_matrix(np.asarray(tr.T_parent_child, dtype=float))
+    th = float(tr.t_host_s)
+    return [Encoded("tf", CHANNELS["tf"].topic, _ns(th), _ns(th), 0, _pb(
+        "foxglove.FrameTransform", {"timestamp": _pb_stamp(th), "parent_frame_id": tr.parent,
+                                    "child_frame_id": tr.child, "translation": pose["position"],
+                                    "rotation": pose["orientation"], "t_host_s": th}))]
 
 
 def encode_overflow(ov: Overflow) -> list[Encoded]:
@@ -472,10 +511,11 @@ def encode(item: object) -> list[Encoded]:
 # -- decoding (the reader's side of the same definitions) ---------------------------------------
 def decode_markers(doc: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     """(markers (M, 3) m, flags (M,)) of a markers message."""
-    if doc.get("point_stride") != 24 or [f["name"] for f in doc["fields"]] != ["x", "y", "z"]:
+    if doc.get("point_stride") != 24 or [f["name"] for f in doc["fields"]] != ["x", "y", "z"] \
+            or any(f["type"] != 8 for f in doc["fields"]):
         raise RecordingError("markers message: expected float64 x, y, z with stride 24")
-    m = np.frombuffer(base64.b64decode(doc["data"]), dtype="<f8").reshape(-1, 3)
-    return m.astype(float), np.asarray(doc["marker_flags"], dtype=np.uint8)
+    m = np.frombuffer(doc["data"], dtype="<f8").reshape(-1, 3)
+    return m.astype(float), np.frombuffer(doc["marker_flags"], dtype=np.uint8).copy()
 
 
 def decode_pose(doc: Mapping[str, Any]) -> RigidBodyPose:

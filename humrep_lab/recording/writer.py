@@ -7,12 +7,13 @@ counted per kind, reported (``on_overflow`` callback, a log warning) and recorde
 metadata — never silently. One writer thread encodes (:mod:`humrep_lab.recording.schemas`) and
 writes the MCAP.
 
-Crash safety. The file is written as ``NAME.mcap.part`` and renamed to ``NAME.mcap`` by
-:meth:`Recorder.close`. Records are written unchunked (each message goes straight to the file
-buffer; the Python writer keeps an open chunk in memory until it is full, which a kill loses
-whole — mcap-python.md §3) and the buffer is flushed to the OS at least every
-``flush_interval_s`` (50 ms): a kill -9 loses at most what was queued or buffered since the last
-flush. ``humrep record recover`` turns a ``.part`` into a complete MCAP.
+Crash safety. The file is written as ``NAME.mcap.part``; :meth:`Recorder.close` finishes it and
+turns it into ``NAME.mcap`` (rewritten chunked + zstd, see ``compact``, or renamed). Records
+are written unchunked (each message goes straight to the file buffer; the Python writer keeps
+an open chunk in memory until it is full, which a kill loses whole — mcap-python.md §3) and the
+buffer is flushed to the OS at least every ``flush_interval_s`` (50 ms): a kill -9 loses at
+most what was queued or buffered since the last flush. ``humrep record recover`` turns a
+``.part`` into a complete MCAP.
 
 Usage (the session engine's view)::
 
@@ -51,6 +52,7 @@ from humrep_lab.recording.schemas import (
     encode_overflow,
     kind_of,
     schema_bytes,
+    schema_encoding,
 )
 from instruments.optotrak.interface import TrackerFrame
 
@@ -67,12 +69,16 @@ class RecorderSettings:
     writer keeps up, which ``queue_high_water`` shows);
     ``flush_interval_s``: longest time written data stay in the process's buffer (the crash loss
     bound, with the queue's latency); ``fsync``: also fsync at each flush (power-loss safety,
-    costs disk latency); ``buffer_bytes``: the file buffer."""
+    costs disk latency); ``buffer_bytes``: the file buffer; ``compact``: at close, rewrite the
+    unchunked ``.part`` as the final file chunked and zstd-compressed with chunk indexes
+    (smaller, seekable, and readable by rerun's MCAP importer, which ignores messages outside
+    chunks); False renames the ``.part`` as it is."""
 
     queue_items: int = 32768
     flush_interval_s: float = 0.05
     fsync: bool = False
     buffer_bytes: int = 1 << 20
+    compact: bool = True
 
     def __post_init__(self) -> None:
         if self.queue_items < 1:
@@ -198,7 +204,14 @@ class Recorder:
                 self._file.close()
             raise RecordingError(f"{self.path}: writer failed ({self._error}); the partial "
                                  f"file is kept for `humrep record recover`") from self._error
-        os.replace(self.path, self.final_path)
+        if self.settings.compact:
+            from humrep_lab.recording.records import scan
+            from humrep_lab.recording.recover import rewrite
+
+            rewrite(scan(self.path), self.final_path)
+            os.unlink(self.path)
+        else:
+            os.replace(self.path, self.final_path)
         return self.final_path
 
     # -- producers --------------------------------------------------------------------------
@@ -247,13 +260,13 @@ class Recorder:
             cdef = CHANNELS[key]
             sid = self._schema_ids.get(cdef.schema)
             if sid is None:
-                sid = self._writer.register_schema(cdef.schema, "jsonschema",
+                sid = self._writer.register_schema(cdef.schema, schema_encoding(cdef.schema),
                                                    schema_bytes(cdef.schema))
                 self._schema_ids[cdef.schema] = sid
             meta = cdef.metadata()
             if "{name}" in cdef.description:
                 meta["description"] = cdef.description.format(name=topic.rsplit("/", 1)[-1])
-            cid = self._writer.register_channel(topic, "json", sid, meta)
+            cid = self._writer.register_channel(topic, cdef.message_encoding, sid, meta)
             self._channel_ids[topic] = cid
         return cid
 

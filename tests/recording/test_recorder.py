@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from humrep_lab.recording import protobuf as pb
 from humrep_lab.recording import schemas as S
 from humrep_lab.recording.reader import capture_from_items, read_capture
 from humrep_lab.recording.recover import recover
@@ -68,13 +69,68 @@ def test_every_message_matches_its_schema_and_channel():
     seen = set()
     for item in _all_kinds():
         for m in S.encode(item):
-            doc = json.loads(m.data)
-            _validate(doc, S.SCHEMAS[S.CHANNELS[m.key].schema])
+            schema = S.CHANNELS[m.key].schema
+            doc = S.decode_message(schema, m.data)
+            if schema in S.SCHEMAS:
+                _validate(json.loads(m.data), S.SCHEMAS[schema])
+            else:                       # every field written, and re-encoding is exact
+                assert set(doc) == {f.name for f in S.PROTO_TYPES[schema].fields}
+                assert pb.encode(S.PROTO_TYPES, schema, doc) == m.data
             assert m.log_time == round(doc["t_host_s"] * 1e9)
-            seen.add(S.CHANNELS[m.key].schema)
-    assert seen == set(S.SCHEMAS)          # every schema exercised, none unused
-    for name in S.SCHEMAS:                  # schema bytes are valid JSON with the Foxglove name
+            seen.add(schema)
+    assert seen == set(S.SCHEMAS) | set(S.PROTO_DOCS)   # every schema exercised, none unused
+    for name in S.SCHEMAS:
         assert json.loads(S.schema_bytes(name))["title"] == name
+
+
+# google/protobuf/descriptor.proto, the part a FileDescriptorSet needs (to read ours back)
+_DESC = {m.full_name: m for m in (
+    pb.MessageType("d.Set", "d", (pb.Field("file", 1, "message", "d.File", repeated=True),)),
+    pb.MessageType("d.File", "d", (pb.Field("name", 1, "string"), pb.Field("package", 2, "string"),
+                                   pb.Field("message_type", 4, "message", "d.Msg", repeated=True),
+                                   pb.Field("syntax", 12, "string"))),
+    pb.MessageType("d.Msg", "d", (pb.Field("name", 1, "string"),
+                                  pb.Field("field", 2, "message", "d.Fld", repeated=True))),
+    pb.MessageType("d.Fld", "d", (pb.Field("name", 1, "string"), pb.Field("number", 3, "int32"),
+                                  pb.Field("label", 4, "enum"), pb.Field("type", 5, "enum"),
+                                  pb.Field("type_name", 6, "string"))),
+)}
+
+
+def test_protobuf_schemas_are_complete_descriptor_sets():
+    for name in S.PROTO_DOCS:
+        fds = pb.decode(_DESC, "d.Set", S.schema_bytes(name))
+        files = [f["name"] for f in fds["file"]]
+        assert len(files) == len(set(files)) and files[-1] == S.PROTO_TYPES[name].file
+        defined = {f"{f['package']}.{m['name']}" for f in fds["file"]
+                   for m in f["message_type"]}
+        assert name in defined
+        for f in fds["file"]:
+            assert f["syntax"] == "proto3"
+            for m in f["message_type"]:
+                full = f"{f['package']}.{m['name']}"
+                spec = {x.number: x for x in S.PROTO_TYPES[full].fields}
+                for fld in m["field"]:
+                    assert spec[fld["number"]].name == fld["name"]
+                    if fld["type"] == 11:             # a message type it needs is in the set
+                        assert fld["type_name"].lstrip(".") in defined
+
+
+def test_protobuf_wire_format_known_answers():
+    """Examples of the protobuf encoding guide: 150 in field 1 is 08 96 01; "testing" in
+    field 2 is 12 07 74 65 73 74 69 6e 67; -1 as int32/int64 takes 10 bytes."""
+    types = {"t.M": pb.MessageType("t.M", "t", (pb.Field("a", 1, "int32"),
+                                                pb.Field("b", 2, "string"),
+                                                pb.Field("c", 3, "double")))}
+    data = pb.encode(types, "t.M", {"a": 150, "b": "testing", "c": 1.0})
+    assert data[:3] == bytes.fromhex("089601")
+    assert data[3:12] == bytes.fromhex("120774657374696e67")
+    assert data[12:] == bytes.fromhex("19000000000000f03f")       # fixed64 little-endian
+    neg = pb.encode(types, "t.M", {"a": -1})
+    assert neg[:11] == bytes.fromhex("08ffffffffffffffffff01")
+    assert pb.decode(types, "t.M", neg)["a"] == -1
+    with pytest.raises(pb.ProtobufError, match="truncated"):
+        pb.decode(types, "t.M", data[:-2])
 
 
 def test_quaternion_codec_matches_scipy(rng):
@@ -125,7 +181,8 @@ def test_round_trip_through_the_official_reader(tmp_path):
         assert counts["/tracker/markers"] == len(frames)
         assert counts["/tracker/body/HS"] == sum(np.isfinite(f.bodies["HS"].T_OT_body).all()
                                                  for f in frames)
-        assert {s.name for s in summary.schemas.values()} == set(S.SCHEMAS)
+        assert {s.name for s in summary.schemas.values()} == set(S.SCHEMAS) | set(S.PROTO_DOCS)
+        assert summary.chunk_indexes                      # compacted: chunked, indexed
         got = {a.name: a.data for a in r.iter_attachments()}
         assert got == atts
         meta = {m.name: m.metadata for m in r.iter_metadata()}
@@ -249,9 +306,10 @@ def test_recover_a_finished_file_keeps_everything_and_refuses_to_overwrite(tmp_p
 
 
 def test_a_truncated_file_is_read_up_to_the_damage(tmp_path):
+    """The live (unchunked) format, cut in the middle as a crash during a write leaves it."""
     items = _all_kinds()
     path = tmp_path / "t.mcap"
-    _record_all(path, items)
+    _record_all(path, items, settings=RecorderSettings(compact=False))
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap.part"
     cut.write_bytes(data[: len(data) // 2])

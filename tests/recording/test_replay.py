@@ -116,17 +116,19 @@ def test_replay_of_a_recovered_crash_gives_the_same_results(lab):
     assert doc["all_pass"] and doc["complete"]
 
 
-def test_rerun_imports_our_mcap(lab):
-    """What rerun's own MCAP importer makes of our file: every channel becomes an entity (raw
-    JSON messages: rerun's semantic Foxglove decoder reads Protobuf only), attachments and
-    metadata are recognized."""
+def test_rerun_imports_our_mcap_and_recognizes_poses_markers_transforms(lab):
+    """rerun's own MCAP importer: our Foxglove protobuf channels become poses, points and a
+    transform; our JSON channels stay raw messages; attachments and metadata are read."""
     import rerun.chunk as rc
 
     store = rc.McapReader(lab["path"]).stream().collect()
-    paths = set(store.schema().entity_paths())
-    assert {"/tracker/markers", "/tracker/body/HS", "/tracker/body/PROBE", "/robot/joints",
-            "/sync/edges", "/session/events", "/tf", "/__mcap_attachments",
-            "/__mcap_metadata"} <= paths
+    found = {(c.entity_path, str(c.archetype).rsplit(".", 1)[-1])
+             for c in store.schema().component_columns()}
+    assert {("/tracker/body/HS", "InstancePoses3D"), ("/tracker/body/PROBE", "InstancePoses3D"),
+            ("/tracker/markers", "Points3D"), ("/tf", "Transform3D"),
+            ("/robot/joints", "McapMessage"), ("/sync/edges", "McapMessage"),
+            ("/session/events", "McapMessage")} <= found
+    assert {"/__mcap_attachments", "/__mcap_metadata"} <= {p for p, _ in found}
 
 
 def test_replay_needs_the_trial_and_mapping(tmp_path):
