@@ -53,7 +53,8 @@ class MessageType:
 
 
 # -- wire format --------------------------------------------------------------------------------
-def _varint(n: int) -> bytes:
+def varint(n: int) -> bytes:
+    """Base-128 varint of an unsigned (or two's-complement 64-bit) integer."""
     n &= (1 << 64) - 1                      # negative int64/int32: two's complement, 10 bytes
     out = bytearray()
     while n > 0x7F:
@@ -63,15 +64,20 @@ def _varint(n: int) -> bytes:
     return bytes(out)
 
 
-def _key(number: int, wire: int) -> bytes:
-    return _varint((number << 3) | wire)
+def key(number: int, wire: int) -> bytes:
+    """A field's key: number and wire type."""
+    return varint((number << 3) | wire)
 
 
-def _ld(number: int, payload: bytes) -> bytes:
-    return _key(number, 2) + _varint(len(payload)) + payload
+def length_delimited(number: int, payload: bytes) -> bytes:
+    """A length-delimited field (string, bytes, sub-message)."""
+    return key(number, 2) + varint(len(payload)) + payload
 
 
-def _read_varint(b: bytes, i: int) -> tuple[int, int]:
+_ld = length_delimited
+
+
+def _readvarint(b: bytes, i: int) -> tuple[int, int]:
     shift = n = 0
     while True:
         if i >= len(b):
@@ -103,15 +109,15 @@ def encode(types: Mapping[str, MessageType], name: str, doc: Mapping[str, Any]) 
             continue
         v = doc.get(f.name, _DEFAULTS[f.type])
         if f.type == "double":
-            out += _key(f.number, 1) + struct.pack("<d", v)
+            out += key(f.number, 1) + struct.pack("<d", v)
         elif f.type == "fixed32":
-            out += _key(f.number, 5) + struct.pack("<I", v)
+            out += key(f.number, 5) + struct.pack("<I", v)
         elif f.type == "string":
             out += _ld(f.number, v.encode())
         elif f.type == "bytes":
             out += _ld(f.number, bytes(v))
         else:                                # int64, int32, enum
-            out += _key(f.number, 0) + _varint(int(v))
+            out += key(f.number, 0) + varint(int(v))
     return bytes(out)
 
 
@@ -121,11 +127,11 @@ def decode(types: Mapping[str, MessageType], name: str, data: bytes) -> dict[str
     doc: dict[str, Any] = {}
     i, n = 0, len(data)
     while i < n:
-        k, i = _read_varint(data, i)
+        k, i = _readvarint(data, i)
         num, wire = k >> 3, k & 7
         f = fields.get(num)
         if wire == 0:
-            v, i = _read_varint(data, i)
+            v, i = _readvarint(data, i)
         elif wire == 1:
             if i + 8 > n:
                 raise ProtobufError("truncated fixed64")
@@ -137,7 +143,7 @@ def decode(types: Mapping[str, MessageType], name: str, data: bytes) -> dict[str
             v = data[i:i + 4]
             i += 4
         elif wire == 2:
-            ln, i = _read_varint(data, i)
+            ln, i = _readvarint(data, i)
             if i + ln > n:
                 raise ProtobufError("truncated length-delimited field")
             v = data[i:i + ln]
@@ -175,9 +181,9 @@ def decode(types: Mapping[str, MessageType], name: str, data: bytes) -> dict[str
 
 # -- descriptors (google/protobuf/descriptor.proto field numbers) -------------------------------
 def _field_descriptor(f: Field) -> bytes:
-    b = _ld(1, f.name.encode()) + _key(3, 0) + _varint(f.number)
-    b += _key(4, 0) + _varint(3 if f.repeated else 1)          # LABEL_REPEATED / OPTIONAL
-    b += _key(5, 0) + _varint(_TYPES[f.type][0])
+    b = _ld(1, f.name.encode()) + key(3, 0) + varint(f.number)
+    b += key(4, 0) + varint(3 if f.repeated else 1)          # LABEL_REPEATED / OPTIONAL
+    b += key(5, 0) + varint(_TYPES[f.type][0])
     if f.type_name:
         b += _ld(6, ("." + f.type_name).encode())
     return b
@@ -190,7 +196,7 @@ def _message_descriptor(m: MessageType) -> bytes:
     for ename, values in (m.enums or {}).items():
         e = _ld(1, ename.encode())
         for vname, num in values.items():
-            e += _ld(2, _ld(1, vname.encode()) + _key(2, 0) + _varint(num))
+            e += _ld(2, _ld(1, vname.encode()) + key(2, 0) + varint(num))
         b += _ld(4, e)
     return b
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import struct
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -409,29 +410,56 @@ def _pb(schema: str, doc: Mapping[str, Any]) -> bytes:
     return pb.encode(PROTO_TYPES, schema, doc)
 
 
+# The tracker's messages are the hot path (thousands per second at 10x the Certus' rate): their
+# bytes are laid out here field by field in the order and with the keys of PROTO_TYPES (a test
+# holds them equal to the generic encoder's output).
+_K, _V, _LD = pb.key, pb.varint, pb.length_delimited
+_F8 = struct.Struct("<d")
+_POSE_STRUCT = struct.Struct("<BBBdBdBdBBBdBdBdBd")      # Pose{position{x,y,z}, orientation}
+_POSE_KEYS = (0x0A, 27, 0x09, 0x11, 0x19, 0x12, 36, 0x09, 0x11, 0x19, 0x21)
+
+
+def _pose_bytes(px: float, py: float, pz: float, x: float, y: float, z: float, w: float
+                ) -> bytes:
+    k = _POSE_KEYS
+    return _POSE_STRUCT.pack(k[0], k[1], k[2], px, k[3], py, k[4], pz, k[5], k[6], k[7], x,
+                             k[8], y, k[9], z, k[10], w)
+
+
+def _stamp_bytes(t_s: float) -> bytes:
+    ns = _ns(t_s)
+    return _LD(1, _K(1, 0) + _V(ns // 1_000_000_000) + _K(2, 0) + _V(ns % 1_000_000_000))
+
+
+_OT = _LD(2, b"OT")
+_CLOUD_CONST = (_OT + _LD(3, _pose_bytes(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+                + _K(4, 5) + struct.pack("<I", 24)
+                + b"".join(_LD(5, pb.encode(PROTO_TYPES, "foxglove.PackedElementField", f))
+                           for f in _XYZ_FIELDS))
+_K100, _K101, _K102, _K103, _K104 = _K(100, 0), _K(101, 1), _K(102, 1), _K(103, 1), _K(104, 0)
+
+
 def encode_tracker_frame(fr: TrackerFrame) -> list[Encoded]:
     """The markers message and one pose message per determined rigid body of a frame
     (Foxglove protobuf: doubles are fixed64, NaN and every bit survive)."""
-    m = np.ascontiguousarray(np.asarray(fr.markers_m, dtype="<f8").reshape(-1, 3))
+    m = np.ascontiguousarray(np.asarray(fr.markers_m, dtype="<f8").reshape(-1, 3)).tobytes()
     flags = np.asarray(fr.marker_flags).astype(np.uint8).reshape(-1).tobytes()
     fn, th, td = int(fr.frame_number), float(fr.t_host_s), float(fr.t_device_s)
-    stamp = _pb_stamp(th)
-    pub = _ns(td if math.isfinite(td) else th)
-    out = [Encoded("markers", CHANNELS["markers"].topic, _ns(th), pub, fn, _pb(
-        "foxglove.PointCloud", {"timestamp": stamp, "frame_id": "OT", "pose": _IDENTITY_POSE,
-                                "point_stride": 24, "fields": _XYZ_FIELDS, "data": m.tobytes(),
-                                "frame_number": fn, "t_device_s": td, "t_host_s": th,
-                                "marker_flags": flags}))]
+    stamp = _stamp_bytes(th)
+    times = _K100 + _V(fn) + _K101 + _F8.pack(td) + _K102 + _F8.pack(th)
+    log, pub = _ns(th), _ns(td if math.isfinite(td) else th)
+    out = [Encoded("markers", CHANNELS["markers"].topic, log, pub, fn,
+                   stamp + _CLOUD_CONST + _LD(6, m) + times + pb.length_delimited(103, flags))]
     for name, body in fr.bodies.items():
         T = np.asarray(body.T_OT_body, dtype=float)
         if not np.isfinite(T).all():
             continue                      # undetermined this frame: the reader fills NaN
-        out.append(Encoded("body", body_topic(name), _ns(th), pub, fn, _pb(
-            "foxglove.PoseInFrame", {"timestamp": stamp, "frame_id": "OT",
-                                     "pose": pose_from_matrix(T), "frame_number": fn,
-                                     "t_device_s": td, "t_host_s": th,
-                                     "rms_error_m": float(body.rms_error_m),
-                                     "n_markers_used": int(body.n_markers_used)})))
+        x, y, z, w = quat_from_matrix(T[:3, :3])
+        px, py, pz = T[:3, 3].tolist()
+        out.append(Encoded("body", body_topic(name), log, pub, fn,
+                           stamp + _OT + _LD(3, _pose_bytes(px, py, pz, x, y, z, w)) + times
+                           + _K103 + _F8.pack(float(body.rms_error_m))
+                           + _K104 + _V(int(body.n_markers_used))))
     return out
 
 

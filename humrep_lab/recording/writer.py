@@ -146,6 +146,7 @@ class Recorder:
         self._closed = False
         self._start_host_s = math.nan
         self._stop_doc: dict[str, str] = {}
+        self._last_warning = -math.inf
 
     # -- lifecycle --------------------------------------------------------------------------
     def start(self) -> Recorder:
@@ -329,8 +330,11 @@ class Recorder:
             for m in encode_overflow(ov):
                 self._writer.add_message(self._channel(m.key, m.topic), m.log_time, m.data,
                                          m.publish_time, m.sequence)
-            log.warning("%s: recorder queue full, %d records dropped so far (%s)",
-                        self.path.name, dropped, by_kind)
+            now = self._clock()
+            if now - self._last_warning >= 1.0:          # the log at most once a second
+                self._last_warning = now
+                log.warning("%s: recorder queue full, %d records dropped so far (%s)",
+                            self.path.name, dropped, by_kind)
             if self._on_overflow is not None:
                 self._on_overflow(self.counters())
         return dropped

@@ -139,6 +139,9 @@ def test_replay_needs_the_trial_and_mapping(tmp_path):
     _record(path, make_items(tr), atts, meta={})
     with pytest.raises(RecordingError, match="no desired trial"):
         replay(path, tmp_path / "o", report=False)
+    from humrep_lab.cli import main
+
+    assert main(["replay", str(path), "--out", str(tmp_path / "o3")]) == 2   # bad input
     bad = {**attachments(tr), "mapping.json": json.dumps({"placement": {}}).encode()}
     path2 = tmp_path / "nm.mcap"
     _record(path2, make_items(tr), bad, meta={})
