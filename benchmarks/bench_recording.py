@@ -6,7 +6,9 @@ Cases:
   two rigid bodies per frame, and the joint stream at the controller's 8 ms interpolation rate
   (125 Hz, pages of 4 samples), each on its own thread; ``record_certus_10x``: 10× both rates.
   Quality: records lost (dropped by the queue + produced but not in the file; goal 0), the
-  writer thread's CPU time as a share of one core, bytes per second, the queue's high water.
+  writer thread's CPU time as a share of one core, bytes per second written while recording
+  (the unchunked ``.part``), the compacted file's size and the time ``close()`` took to compact
+  it, the queue's high water.
 - ``recover``: recovery of the ``record_certus_max`` file with its summary cut off (what a crash
   leaves), seconds and messages.
 - ``kill9_loss``: the crash child killed with SIGKILL at 8 random moments: the largest data
@@ -43,9 +45,10 @@ CERTUS_HZ = 4600.0 / (10 + 2)
 CONTROLLER_HZ = 125.0
 
 
-def _paced(rate_hz: float, seconds: float, make, rec: Recorder, out: list) -> None:
-    """Hand ``make(k, t_host)`` to the recorder at ``rate_hz`` (catching up after a stall, as
-    an acquisition thread that reads buffered frames does)."""
+def _paced(rate_hz: float, seconds: float, make, rec: Recorder, out: list,
+           poll_s: float = 0.005) -> None:
+    """Hand ``make(k, t_host)`` to the recorder at ``rate_hz``: every ``poll_s`` the frames
+    that became due, as an acquisition thread polling the device's buffer does."""
     t0 = time.monotonic()
     k = 0
     n_total = int(seconds * rate_hz)
@@ -54,7 +57,7 @@ def _paced(rate_hz: float, seconds: float, make, rec: Recorder, out: list) -> No
         while k < due:
             rec.record(make(k, time.monotonic()))
             k += 1
-        time.sleep(max(0.0, (k / rate_hz) - (time.monotonic() - t0)))
+        time.sleep(poll_s)
     out.append(k)
 
 
@@ -102,7 +105,9 @@ def record_case(path: Path, scale: float, seconds: float) -> dict:
         th.join()
     cpu1 = writer_cpu()
     wall = time.perf_counter() - wall0
+    t_close = time.perf_counter()
     rec.close()
+    close_s = time.perf_counter() - t_close
     c = rec.counters()
     cap = read_capture(path)
     in_file = len(cap.tracker) + len(cap.joints) // page
@@ -110,7 +115,8 @@ def record_case(path: Path, scale: float, seconds: float) -> dict:
     return {"rate_tracker_hz": round(tr_hz, 1), "rate_joints_hz": CONTROLLER_HZ * scale,
             "records_produced": sum(produced), "records_dropped": c.dropped,
             "records_lost": sum(produced) - in_file, "writer_cpu_share": (cpu1 - cpu0) / wall,
-            "bytes_per_s": size / wall, "file_bytes": size,
+            "part_bytes_per_s": c.bytes_flushed / wall, "file_bytes": size,
+            "close_compact_s": close_s,
             "queue_high_water": c.queue_high_water, "wall_s": wall}
 
 

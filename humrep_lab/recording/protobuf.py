@@ -77,7 +77,8 @@ def length_delimited(number: int, payload: bytes) -> bytes:
 _ld = length_delimited
 
 
-def _readvarint(b: bytes, i: int) -> tuple[int, int]:
+def read_varint(b: bytes, i: int) -> tuple[int, int]:
+    """The varint at ``b[i:]`` and the index after it."""
     shift = n = 0
     while True:
         if i >= len(b):
@@ -127,11 +128,11 @@ def decode(types: Mapping[str, MessageType], name: str, data: bytes) -> dict[str
     doc: dict[str, Any] = {}
     i, n = 0, len(data)
     while i < n:
-        k, i = _readvarint(data, i)
+        k, i = read_varint(data, i)
         num, wire = k >> 3, k & 7
         f = fields.get(num)
         if wire == 0:
-            v, i = _readvarint(data, i)
+            v, i = read_varint(data, i)
         elif wire == 1:
             if i + 8 > n:
                 raise ProtobufError("truncated fixed64")
@@ -143,7 +144,7 @@ def decode(types: Mapping[str, MessageType], name: str, data: bytes) -> dict[str
             v = data[i:i + 4]
             i += 4
         elif wire == 2:
-            ln, i = _readvarint(data, i)
+            ln, i = read_varint(data, i)
             if i + ln > n:
                 raise ProtobufError("truncated length-delimited field")
             v = data[i:i + ln]

@@ -277,9 +277,13 @@ def schema_bytes(name: str) -> bytes:
 
 
 def decode_message(schema: str, data: bytes) -> dict[str, Any]:
-    """A message's document (protobuf or JSON by its schema), the same shape either way."""
+    """A message's document (protobuf or JSON by its schema), the same shape either way. The
+    tracker's messages in our own layout take a fast path (checked key by key; anything else,
+    e.g. a file rewritten by another tool, goes through the generic decoder)."""
     if schema in PROTO_TYPES:
-        return pb.decode(PROTO_TYPES, schema, data)
+        fast = _FAST_DECODERS.get(schema)
+        doc = fast(data) if fast is not None else None
+        return doc if doc is not None else pb.decode(PROTO_TYPES, schema, data)
     return json.loads(data)
 
 
@@ -461,6 +465,80 @@ def encode_tracker_frame(fr: TrackerFrame) -> list[Encoded]:
                            + _K103 + _F8.pack(float(body.rms_error_m))
                            + _K104 + _V(int(body.n_markers_used))))
     return out
+
+
+def _stamp_at(b: bytes) -> tuple[dict[str, int], int] | None:
+    """The timestamp sub-message at the start of ``b`` in our layout, and where it ends."""
+    if len(b) < 6 or b[0] != 0x0A or b[2] != 0x08:
+        return None
+    end = 2 + b[1]
+    sec, i = pb.read_varint(b, 3)
+    if i >= end or b[i] != 0x10:
+        return None
+    nsec, i = pb.read_varint(b, i + 1)
+    return ({"seconds": sec, "nanos": nsec}, end) if i == end else None
+
+
+def _times_at(b: bytes, i: int) -> tuple[int, float, float, int] | None:
+    if b[i:i + 2] != _K100:
+        return None
+    fn, i = pb.read_varint(b, i + 2)
+    if b[i:i + 2] != _K101 or b[i + 10:i + 12] != _K102:
+        return None
+    return fn, _F8.unpack_from(b, i + 2)[0], _F8.unpack_from(b, i + 12)[0], i + 20
+
+
+def _fast_pose(b: bytes) -> dict[str, Any] | None:
+    st = _stamp_at(b)
+    if st is None:
+        return None
+    stamp, i = st
+    if b[i:i + 4] != _OT or b[i + 4:i + 6] != b"\x1a\x43":
+        return None
+    v = _POSE_STRUCT.unpack_from(b, i + 6)
+    if (v[0], v[1], v[2], v[4], v[6], v[8], v[9], v[10], v[12], v[14], v[16]) != _POSE_KEYS:
+        return None
+    t = _times_at(b, i + 6 + _POSE_STRUCT.size)
+    if t is None:
+        return None
+    fn, td, th, j = t
+    if b[j:j + 2] != _K103 or b[j + 10:j + 12] != _K104:
+        return None
+    used, k = pb.read_varint(b, j + 12)
+    if k != len(b):
+        return None
+    return {"timestamp": stamp, "frame_id": "OT",
+            "pose": {"position": {"x": v[3], "y": v[5], "z": v[7]},
+                     "orientation": {"x": v[11], "y": v[13], "z": v[15], "w": v[17]}},
+            "frame_number": fn, "t_device_s": td, "t_host_s": th,
+            "rms_error_m": _F8.unpack_from(b, j + 2)[0], "n_markers_used": used}
+
+
+def _fast_cloud(b: bytes) -> dict[str, Any] | None:
+    st = _stamp_at(b)
+    if st is None:
+        return None
+    stamp, i = st
+    n = len(_CLOUD_CONST)
+    if b[i:i + n] != _CLOUD_CONST or b[i + n] != 0x32:
+        return None
+    ln, j = pb.read_varint(b, i + n + 1)
+    data = b[j:j + ln]
+    t = _times_at(b, j + ln)
+    if t is None:
+        return None
+    fn, td, th, k = t
+    if b[k:k + 2] != pb.key(103, 2):
+        return None
+    lf, k2 = pb.read_varint(b, k + 2)
+    if k2 + lf != len(b):
+        return None
+    return {"timestamp": stamp, "frame_id": "OT", "pose": _IDENTITY_POSE, "point_stride": 24,
+            "fields": _XYZ_FIELDS, "data": data, "frame_number": fn, "t_device_s": td,
+            "t_host_s": th, "marker_flags": b[k2:]}
+
+
+_FAST_DECODERS = {"foxglove.PoseInFrame": _fast_pose, "foxglove.PointCloud": _fast_cloud}
 
 
 def encode_joint_samples(js: JointSamples) -> list[Encoded]:
