@@ -44,6 +44,7 @@ from typing import Any
 from humrep_lab.recording.schemas import (
     CHANNELS,
     ENCODERS,
+    SCHEMA_VERSION,
     Overflow,
     RecordingError,
     body_topic,
@@ -160,14 +161,18 @@ class Recorder:
         if self.final_path.exists():
             raise RecordingError(f"{self.final_path}: exists (a capture is never overwritten)")
         self.final_path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "xb", buffering=self.settings.buffer_bytes)  # noqa: SIM115
+        try:
+            self._file = open(self.path, "xb", buffering=self.settings.buffer_bytes)  # noqa: SIM115
+        except FileExistsError:
+            raise RecordingError(f"{self.path}: exists (a crashed capture? `humrep record "
+                                 "recover` it first)") from None
         self._writer = Writer(self._file, use_chunking=False, compression=CompressionType.NONE)
         self._writer.start(profile=PROFILE, library=f"humrep_lab {__version__}")
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[str, int] = {}
         self._start_host_s = self._clock()
         self._writer.add_metadata("recording", encode_metadata({
-            "humrep_lab_version": __version__, "schema_version": "1",
+            "humrep_lab_version": __version__, "schema_version": SCHEMA_VERSION,
             "started_host_s": self._start_host_s,
             "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "session": self._session, "settings": self._settings_doc,
@@ -189,7 +194,7 @@ class Recorder:
 
     def close(self, exit_status: str = "success", reason: str = "") -> Path:
         """Drain the queue, write the stop record and statistics, finish the MCAP (summary,
-        footer) and rename it to ``NAME.mcap``; returns that path. Raises
+        footer) and turn it into ``NAME.mcap`` (compacted or renamed); returns that path. Raises
         :class:`RecordingError` if the writer failed (the ``.part`` is then left for
         recovery)."""
         if self._closed:

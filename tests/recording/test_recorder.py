@@ -76,6 +76,12 @@ def test_every_message_matches_its_schema_and_channel():
             else:                       # every field written, and re-encoding is exact
                 assert set(doc) == {f.name for f in S.PROTO_TYPES[schema].fields}
                 assert pb.encode(S.PROTO_TYPES, schema, doc) == m.data
+                generic = pb.decode(S.PROTO_TYPES, schema, m.data)
+                assert pb.encode(S.PROTO_TYPES, schema, generic) == m.data
+                # another writer's layout (an extra unknown field): the fast path steps aside
+                other = m.data + pb.key(200, 0) + pb.varint(7)
+                assert pb.encode(S.PROTO_TYPES, schema, S.decode_message(schema, other)) \
+                    == m.data
             assert m.log_time == round(doc["t_host_s"] * 1e9)
             seen.add(schema)
     assert seen == set(S.SCHEMAS) | set(S.PROTO_DOCS)   # every schema exercised, none unused
@@ -231,6 +237,27 @@ def test_a_recorder_never_overwrites_and_refuses_unknown_records(tmp_path):
         rec.record({"x": 1})
     with pytest.raises(S.RecordingError, match=r"must end in \.mcap"):
         Recorder(tmp_path / "c.bin")
+
+
+@pytest.mark.timeout(60)
+def test_a_failing_writer_keeps_the_part_and_says_so(tmp_path):
+    path = tmp_path / "fail.mcap"
+    rec = Recorder(path)
+
+    def broken(item):
+        raise OSError(28, "No space left on device")
+
+    rec._write = broken
+    rec.start()
+    frame = TrackerFrame(0, 0.0, 1.0, np.zeros((2, 3)), np.zeros(2, np.uint8), {})
+    rec.record(frame)
+    with pytest.raises(S.RecordingError, match=r"No space left.*recover"):
+        rec.close()
+    assert part_path(path).exists() and not path.exists()
+    assert not rec._thread.is_alive()
+    with pytest.raises(S.RecordingError, match="crashed capture"):
+        Recorder(path).start()
+    assert read_capture(part_path(path)).metadata["recording"]["schema_version"] == "1"
 
 
 @pytest.mark.timeout(60)
