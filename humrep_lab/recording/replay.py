@@ -3,11 +3,12 @@ kinetics and the report.
 
 Everything comes from the capture: the desired trial (attachment ``trial.*``), the mapping report
 (``mapping.json``: placement ``T_R_MC``, tool frame ``T_EE_H``), the calibration
-(``calibration.json``: ``T_R_OT`` tracker in the robot base, ``T_HS_H`` humerus in the
-hemisphere), optional verification settings (metadata ``verify_settings``), the tracker frames and
-the joint stream. :func:`derive` is what the session runs on the live records (through
-:func:`~humrep_lab.recording.reader.capture_from_items`) and what :func:`replay` runs on the file,
-so both give the same bytes.
+(``frames.json`` + ``humerus.json`` as ``humrep calibrate`` writes them, or ``calibration.json``:
+``T_R_OT`` tracker in the robot base, ``T_HS_H`` humerus in the hemisphere), optional
+verification settings (metadata ``verify_settings``), the tracker frames and the joint stream.
+:func:`derive` is what the session runs on the live records (through
+:func:`~humrep_lab.recording.reader.capture_from_items`) and what :func:`replay` runs on the
+file, so both give the same bytes.
 
 The achieved humerus is the tracked one when the calibration is attached
 (``T_R_H = T_R_OT · T_OT_HS · T_HS_H``, brought into the lab by ``inv(T_R_MC)``), otherwise the
@@ -60,6 +61,23 @@ def _matrix(doc: dict, key: str, where: str) -> np.ndarray:
     return T
 
 
+CALIBRATION_ATTACHMENTS = ("frames.json", "humerus.json", "calibration.json")
+
+
+def calibration_of(capture: Capture) -> dict[str, Any] | None:
+    """The calibration the capture carries: ``frames.json`` (``humrep calibrate frames``:
+    ``T_R_OT``, ``T_EE_HS``) and ``humerus.json`` (``humrep calibrate humerus``: ``T_HS_H``)
+    as written, and/or a ``calibration.json`` with those keys (later ones win); None if none."""
+    docs = [capture.attachment_json(n) for n in CALIBRATION_ATTACHMENTS
+            if n in capture.attachments]
+    if not docs:
+        return None
+    merged: dict[str, Any] = {}
+    for d in docs:
+        merged.update(d)
+    return merged
+
+
 def achieved_of(capture: Capture, sync: SyncResult):
     """The achieved input of verification and a label naming its source in the capture."""
     from humrep_lab.geometry import inv
@@ -68,10 +86,9 @@ def achieved_of(capture: Capture, sync: SyncResult):
 
     mapping = capture.attachment_json("mapping.json")
     T_R_MC = _matrix(mapping.get("placement", {}), "T_R_MC", "mapping.json: placement")
-    calib = (capture.attachment_json("calibration.json")
-             if "calibration.json" in capture.attachments else None)
+    calib = calibration_of(capture)
     body = sync.settings.body
-    if calib is not None and body in sync.T_OT_body:
+    if calib is not None and "T_HS_H" in calib and body in sync.T_OT_body:
         T_R_OT = _matrix(calib, "T_R_OT", "calibration.json")
         T_HS_H = _matrix(calib, "T_HS_H", "calibration.json")
         T = sync.T_OT_body[body]

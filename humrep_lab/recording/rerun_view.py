@@ -45,6 +45,7 @@ def log_capture(capture: Capture, sync: SyncResult, result, rrd: str | Path, *,
     import rerun as rr
 
     from humrep_lab.fileio import atomic_path
+    from humrep_lab.recording.replay import calibration_of
     from humrep_lab.robot import m20ia
     from humrep_lab.robot.kinematics import joint_frames
 
@@ -54,8 +55,7 @@ def log_capture(capture: Capture, sync: SyncResult, result, rrd: str | Path, *,
     R0, p0 = joint_frames(model, np.zeros((1, 6)))
     mapping = capture.attachment_json("mapping.json")
     T_R_MC = np.array(mapping["placement"]["T_R_MC"], dtype=float)
-    calib = (capture.attachment_json("calibration.json")
-             if "calibration.json" in capture.attachments else {})
+    calib = calibration_of(capture) or {}
     T_R_OT = np.array(calib["T_R_OT"], dtype=float) if "T_R_OT" in calib else None
     with atomic_path(rrd) as tmp, rr.RecordingStream("humrep_replay",
                                                      recording_id=recording_id) as rec:

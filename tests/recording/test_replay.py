@@ -149,6 +149,27 @@ def test_replay_needs_the_trial_and_mapping(tmp_path):
         replay(path2, tmp_path / "o2", report=False)
 
 
+def test_calibration_as_the_calibrate_commands_write_it(tmp_path):
+    """frames.json (T_R_OT, T_EE_HS) + humerus.json (T_HS_H), attached as written, give the
+    same verification as one calibration.json."""
+    tr = LabTruth(duration_s=3.0)
+    atts = attachments(tr)
+    calib = json.loads(atts.pop("calibration.json"))
+    split = {**atts, "frames.json": json.dumps({"kind": "frames calibration",
+                                                "T_R_OT": calib["T_R_OT"],
+                                                "T_EE_HS": calib["T_EE_HS"]}).encode(),
+             "humerus.json": json.dumps({"T_HS_H": calib["T_HS_H"]}).encode()}
+    items = make_items(tr)
+    a, _, _ = derive(capture_from_items(items, attachments=split), tmp_path / "a", name="c.mcap",
+                     report=False)
+    derive(capture_from_items(items, attachments={**atts, "calibration.json":
+                                                  json.dumps(calib).encode()}),
+           tmp_path / "b", name="c.mcap", report=False)
+    assert a["achieved_source"] == "/tracker/body/HS"
+    assert (tmp_path / "a/verification/verification.json").read_bytes() == \
+        (tmp_path / "b/verification/verification.json").read_bytes()
+
+
 def test_without_calibration_the_joint_stream_is_verified(tmp_path):
     tr = LabTruth(duration_s=3.0)
     atts = attachments(tr)
