@@ -103,14 +103,16 @@ def achieved_of(capture: Capture, sync: SyncResult):
 
 def verify_settings_of(capture: Capture):
     """Verification settings: the capture's ``verify_settings`` metadata over the defaults,
-    with the clock rate never fitted (the synchronized clocks are known)."""
+    with the clock rate never fitted, not even as clock drift (``estimate_rate=False``,
+    ``max_clock_drift=0``): the synchronized clocks are known, only the trial's start offset
+    is aligned and the tempo error is reported."""
     from humrep_lab.verify.verification import VerifySettings
 
     doc = dict(capture.metadata.get("verify_settings", {}))
     if doc.get("trim_frames") is not None:
         doc["trim_frames"] = tuple(doc["trim_frames"])
     try:
-        return VerifySettings(**{**doc, "estimate_rate": False})
+        return VerifySettings(**{**doc, "estimate_rate": False, "max_clock_drift": 0.0})
     except TypeError as exc:
         raise RecordingError(f"{capture.source}: metadata verify_settings: {exc}") from None
 
