@@ -1,0 +1,58 @@
+"""The recorder on the simulated lab: the controller simulator's joint stream, read by the real
+driver over loopback while a program runs, recorded and read back unchanged."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from humrep_lab.recording.reader import read_capture
+from humrep_lab.recording.schemas import SessionEvent, StatusSample
+from humrep_lab.recording.writer import Recorder
+from instruments.fanuc.interface import JointSamples, ProgramState
+from tests.instruments.conftest import write_programs
+
+
+@pytest.mark.timeout(120)
+def test_recording_the_simulated_controllers_stream_during_a_run(sim_lab, tmp_path):
+    from instruments.fanuc.client import FanucController
+
+    path = tmp_path / "run.mcap"
+    program = write_programs(tmp_path)
+    pages: list[JointSamples] = []
+    with FanucController(sim_lab.driver_settings()) as c, Recorder(path) as rec:
+        rec.attach(program.name, program.read_bytes(), "text/plain")
+        c.upload(program)
+        with c.open_joint_stream() as stream:
+            c.run("T", confirm=True)
+            rec.record(SessionEvent("program_started", time.monotonic(), "T"))
+            deadline = time.monotonic() + 60
+            state = ProgramState.RUNNING
+            while time.monotonic() < deadline:
+                js = stream.read(0.2)
+                if len(js):
+                    pages.append(js)
+                    assert rec.record(js)
+                status = c.status()
+                rec.record(StatusSample(status, time.monotonic()))
+                if status.state is not ProgramState.RUNNING and state is ProgramState.RUNNING:
+                    rec.record(SessionEvent("program_ended", time.monotonic(), "T"))
+                    break
+                state = status.state
+            js = stream.read(0.2)
+            if len(js):
+                pages.append(js)
+                rec.record(js)
+    assert pages, "no joint samples arrived"
+    cap = read_capture(path)
+    got = cap.joints
+    assert np.array_equal(got.seq, np.concatenate([p.seq for p in pages]))
+    assert np.array_equal(got.q, np.concatenate([p.q for p in pages]))
+    assert np.array_equal(got.t_controller_s, np.concatenate([p.t_controller_s for p in pages]))
+    assert np.array_equal(got.t_host_s, np.concatenate([p.t_host_s for p in pages]))
+    assert np.ptp(got.q, axis=0).max() > np.radians(5)        # the robot moved
+    assert [e.kind for e in cap.events] == ["program_started", "program_ended"]
+    assert cap.status[-1].status.state is not ProgramState.RUNNING
+    assert cap.attachments["T.LS"] == program.read_bytes()
