@@ -4,9 +4,11 @@
 
 - *Offset* (from the trigger edge). The trigger box starts the tracker's collection and signals
   the controller in one edge, which the box stamps on the host clock: tracker device time 0 (frame
-  0) is the edge; the controller stamps the same edge on its own clock (a ``SyncEdge`` from device
-  ``"controller"``). Without that stamp, the controller's offset comes from the receive times'
-  lower envelope (the fastest packet's latency taken as zero: ``offset_source`` says which).
+  0) is the edge, unless a ``SyncEdge`` from device ``"tracker"`` gives the tracker's own time of
+  it (a tracker that was already running); the controller stamps the same edge on its own
+  clock (a ``SyncEdge`` from device ``"controller"``). Without that stamp, the controller's
+  offset comes from the receive times' lower envelope (the fastest packet's latency taken as
+  zero: ``offset_source`` says which).
 - *Drift* (from the devices' own counters/timestamps over the capture): each device clock's
   rate against the host is the least-squares slope of host receive time on device time
   (receive latency jitter averages out over the capture; its standard error is reported).
@@ -48,7 +50,7 @@ class SyncSettings:
     inconclusive; ``strict``: raise on disagreement."""
 
     bound_s: float = 0.010
-    body: str = "HS"
+    body: str = "hemisphere"
     grid_hz: float = 500.0
     lowpass_hz: float = 10.0
     max_lag_s: float = 0.25
@@ -164,6 +166,8 @@ def _cross_check(t_tr: np.ndarray, T_hs: np.ndarray, t_j: np.ndarray, q: np.ndar
     from humrep_lab.verify.align import align_time
 
     ok = np.isfinite(T_hs).all(axis=(1, 2))
+    if ok.sum() < 3 or len(t_j) < 3:
+        return math.nan, math.nan
     t0 = max(t_tr[ok][0], t_j[0]) + s.max_lag_s
     t1 = min(t_tr[ok][-1], t_j[-1]) - s.max_lag_s
     if t1 - t0 < 4 * s.max_lag_s:
@@ -191,11 +195,14 @@ def synchronize(capture: Capture, settings: SyncSettings | None = None) -> SyncR
     edge = min(edges, key=lambda e: e.sequence)
     ctrl_edges = [e for e in capture.sync if e.device == "controller"
                   and e.sequence == edge.sequence and math.isfinite(e.t_device_s)]
+    tr_edges = [e for e in capture.sync if e.device == "tracker"
+                and e.sequence == edge.sequence and math.isfinite(e.t_device_s)]
     tr, jt = capture.tracker, capture.joints
     if len(tr) < 3 or len(jt) < 3:
         raise SyncError(f"{capture.source}: {len(tr)} tracker frames and {len(jt)} joint "
                         "samples (need at least 3 of each)")
-    fit_tr = _fit(tr.t_device_s, tr.t_host_s, edge.t_host_s, 0.0, "tracker")
+    fit_tr = _fit(tr.t_device_s, tr.t_host_s, edge.t_host_s,
+                  tr_edges[0].t_device_s if tr_edges else 0.0, "tracker")
     fit_c = _fit(jt.t_controller_s, jt.t_host_s, edge.t_host_s,
                  ctrl_edges[0].t_device_s if ctrl_edges else None, "controller")
     t_tr = fit_tr.to_sync(tr.t_device_s)

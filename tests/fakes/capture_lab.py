@@ -113,8 +113,8 @@ def make_items(truth: LabTruth | None = None, seed: int = 7, page: int = 4,
             flags[:6] = 1
             hs = RigidBodyPose(np.full((4, 4), np.nan), float("nan"), 0)
         items.append((t_host[i], TrackerFrame(int(k[i]), float(t_dev[i]), float(t_host[i]), m,
-                                              flags, {"HS": hs,
-                                                      "PROBE": RigidBodyPose(probe_pose, 4e-5,
+                                              flags, {"hemisphere": hs,
+                                                      "probe": RigidBodyPose(probe_pose, 4e-5,
                                                                              4)})))
     # controller stream, from 0.1 s before the trigger, in pages
     t_ctrl = np.arange(tr.ctrl_offset_s - 0.1, tr.ctrl_offset_s + tr.duration_s

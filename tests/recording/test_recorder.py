@@ -185,8 +185,8 @@ def test_round_trip_through_the_official_reader(tmp_path):
                   for cid, ch in summary.channels.items()}
         frames = [i for i in items if isinstance(i, TrackerFrame)]
         assert counts["/tracker/markers"] == len(frames)
-        assert counts["/tracker/body/HS"] == sum(np.isfinite(f.bodies["HS"].T_OT_body).all()
-                                                 for f in frames)
+        assert counts["/tracker/body/hemisphere"] == sum(
+            np.isfinite(f.bodies["hemisphere"].T_OT_body).all() for f in frames)
         assert {s.name for s in summary.schemas.values()} == set(S.SCHEMAS) | set(S.PROTO_DOCS)
         assert summary.chunk_indexes                      # compacted: chunked, indexed
         got = {a.name: a.data for a in r.iter_attachments()}
@@ -209,10 +209,11 @@ def test_round_trip_through_the_official_reader(tmp_path):
     assert np.array_equal(tr.t_device_s, [f.t_device_s for f in frames])
     assert np.array_equal(tr.markers_m, np.stack([f.markers_m for f in frames]),
                           equal_nan=True)
-    T_in = np.stack([f.bodies["HS"].T_OT_body for f in frames])
-    assert np.array_equal(np.isnan(tr.T_OT_body["HS"]), np.isnan(T_in))
+    T_in = np.stack([f.bodies["hemisphere"].T_OT_body for f in frames])
+    assert np.array_equal(np.isnan(tr.T_OT_body["hemisphere"]), np.isnan(T_in))
     ok = np.isfinite(T_in).all(axis=(1, 2))
-    assert np.abs(tr.T_OT_body["HS"][ok] - T_in[ok]).max() < 20 * EPS   # quaternion round trip
+    # the quaternion round trip: a few eps
+    assert np.abs(tr.T_OT_body["hemisphere"][ok] - T_in[ok]).max() < 20 * EPS
     pages = [i for i in items if isinstance(i, JointSamples)]
     assert np.array_equal(cap.joints.q, np.concatenate([p.q for p in pages]))
     assert np.array_equal(cap.joints.t_controller_s,
@@ -222,7 +223,7 @@ def test_round_trip_through_the_official_reader(tmp_path):
     assert cap.transforms[0].parent == "R"
     assert cap.metadata["recording"]["session"] == {"operator": "test"}
     # the file and the live path give the same arrays, bit for bit
-    for a, b in [(cap.tracker.T_OT_body["HS"], live.tracker.T_OT_body["HS"]),
+    for a, b in [(cap.tracker.T_OT_body["hemisphere"], live.tracker.T_OT_body["hemisphere"]),
                  (cap.tracker.markers_m, live.tracker.markers_m), (cap.joints.q, live.joints.q)]:
         assert np.array_equal(a, b, equal_nan=True)
 

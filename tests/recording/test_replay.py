@@ -60,7 +60,7 @@ def test_replay_from_the_file_is_bit_for_bit_the_live_result(lab, capsys):
     rrd = lab["dir"] / "view.rrd"
     code = main(["replay", str(lab["path"]), "--out", str(out), "--rerun", str(rrd), "--json"])
     doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert code == 0 and doc["all_pass"] and doc["achieved_source"] == "/tracker/body/HS"
+    assert code == 0 and doc["all_pass"] and doc["achieved_source"] == "/tracker/body/hemisphere"
     live, got = _tree(lab["dir"] / "live"), _tree(out)
     assert set(live) == set(got) and {"verification/verification.json", "sync.json",
                                       "verification/kinetics.parquet", "report/index.html",
@@ -75,7 +75,7 @@ def test_replay_from_the_file_is_bit_for_bit_the_live_result(lab, capsys):
     assert [e.recording_id for e in entries] == ["cap"]
     paths = set(rc.RrdReader(rrd).store().schema().entity_paths())
     assert {f"/world/robot/joint_{i}" for i in range(1, 7)} | {
-        "/world/robot/tool0", "/world/tracker/markers", "/world/tracker/HS",
+        "/world/robot/tool0", "/world/tracker/markers", "/world/tracker/hemisphere",
         "/world/humerus/achieved", "/world/humerus/desired", "/joints"} <= paths
 
 
@@ -124,7 +124,8 @@ def test_rerun_imports_our_mcap_and_recognizes_poses_markers_transforms(lab):
     store = rc.McapReader(lab["path"]).stream().collect()
     found = {(c.entity_path, str(c.archetype).rsplit(".", 1)[-1])
              for c in store.schema().component_columns()}
-    assert {("/tracker/body/HS", "InstancePoses3D"), ("/tracker/body/PROBE", "InstancePoses3D"),
+    assert {("/tracker/body/hemisphere", "InstancePoses3D"),
+            ("/tracker/body/probe", "InstancePoses3D"),
             ("/tracker/markers", "Points3D"), ("/tf", "Transform3D"),
             ("/robot/joints", "McapMessage"), ("/sync/edges", "McapMessage"),
             ("/session/events", "McapMessage")} <= found
@@ -165,7 +166,7 @@ def test_calibration_as_the_calibrate_commands_write_it(tmp_path):
     derive(capture_from_items(items, attachments={**atts, "calibration.json":
                                                   json.dumps(calib).encode()}),
            tmp_path / "b", name="c.mcap", report=False)
-    assert a["achieved_source"] == "/tracker/body/HS"
+    assert a["achieved_source"] == "/tracker/body/hemisphere"
     assert (tmp_path / "a/verification/verification.json").read_bytes() == \
         (tmp_path / "b/verification/verification.json").read_bytes()
 

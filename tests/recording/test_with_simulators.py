@@ -56,3 +56,64 @@ def test_recording_the_simulated_controllers_stream_during_a_run(sim_lab, tmp_pa
     assert [e.kind for e in cap.events] == ["program_started", "program_ended"]
     assert cap.status[-1].status.state is not ProgramState.RUNNING
     assert cap.attachments["T.LS"] == program.read_bytes()
+
+
+@pytest.mark.timeout(120)
+def test_recording_the_simulated_tracker_and_controller_together(tmp_path):
+    """Both simulators on one clock (SimLab): tracker frames and the joint stream recorded by
+    two acquisition threads and read back unchanged."""
+    import threading
+
+    from instruments.fanuc.client import FanucController
+    from instruments.optotrak.interface import TrackerSettings
+    from instruments.optotrak.sim import lab_tracker_factory
+    from instruments.simlab import SimLab, SimLabSettings
+
+    path = tmp_path / "lab.mcap"
+    program = write_programs(tmp_path)
+    frames = []
+    with SimLab(SimLabSettings.on_free_ports(),
+                tracker_factory=lambda clock, robot: lab_tracker_factory(clock, robot, seed=3)
+                ) as lab, FanucController(lab.driver_settings()) as c, Recorder(path) as rec:
+        tracker = lab.tracker
+        scene = tracker.scene
+        tracker.configure(TrackerSettings(n_markers=scene.n_markers, frame_rate_hz=100.0,
+                                          rigid_bodies=scene.definitions()))
+        c.upload(program)
+        done = threading.Event()
+
+        def acquire_tracker():
+            while not done.is_set():
+                for fr in tracker.get_frames(0.05):
+                    frames.append(fr)
+                    rec.record(fr)
+
+        tracker.start()
+        th = threading.Thread(target=acquire_tracker)
+        th.start()
+        pages = []
+        try:
+            with c.open_joint_stream() as stream:
+                c.run("T", confirm=True)
+                deadline = time.monotonic() + 60
+                while time.monotonic() < deadline:
+                    js = stream.read(0.2)
+                    if len(js):
+                        pages.append(js)
+                        rec.record(js)
+                    if c.status().state is not ProgramState.RUNNING and len(pages) > 10:
+                        break
+        finally:
+            done.set()
+            th.join(10)
+            tracker.stop()
+    cap = read_capture(path)
+    assert len(cap.tracker) == len(frames) > 50
+    assert np.array_equal(cap.tracker.frame_number, [f.frame_number for f in frames])
+    assert np.array_equal(cap.tracker.markers_m, np.stack([f.markers_m for f in frames]),
+                          equal_nan=True)
+    assert sorted(cap.tracker.T_OT_body) == ["hemisphere", "probe"]
+    assert np.array_equal(cap.joints.q, np.concatenate([p.q for p in pages]))
+    for name in ("hemisphere", "probe"):
+        T_in = np.stack([f.bodies[name].T_OT_body for f in frames])
+        assert np.array_equal(np.isnan(cap.tracker.T_OT_body[name]), np.isnan(T_in))
