@@ -3,13 +3,15 @@ simulated lab per test (its servers on free loopback ports, closed after the tes
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-REALDATA = REPO.parent / "shared" / "realdata"
+# HUMREP_REALDATA overrides the location (a git worktree is not beside ../shared)
+REALDATA = Path(os.environ.get("HUMREP_REALDATA", REPO.parent / "shared" / "realdata"))
 
 
 @pytest.fixture
