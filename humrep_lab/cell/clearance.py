@@ -57,14 +57,14 @@ def _clamp01(x: float) -> float:
 
 
 @njit(cache=True)
-def segment_segment(a0: Array, a1: Array, b0: Array, b1: Array) -> float:
-    """Distance (m) between segments a0–a1 and b0–b1 (3,) (Ericson §5.1.9)."""
-    d1 = a1 - a0
-    d2 = b1 - b0
-    r = a0 - b0
-    aa = d1 @ d1
-    ee = d2 @ d2
-    f = d2 @ r
+def _segments(ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
+              bx: float, by: float, bz: float, vx: float, vy: float, vz: float) -> float:
+    """Distance between segments a + s·u and b + t·v, s, t in [0, 1] (Ericson §5.1.9), in
+    scalars: no temporaries in the per-frame kernel."""
+    rx, ry, rz = ax - bx, ay - by, az - bz
+    aa = ux * ux + uy * uy + uz * uz
+    ee = vx * vx + vy * vy + vz * vz
+    f = vx * rx + vy * ry + vz * rz
     eps = 1e-18
     if aa <= eps and ee <= eps:
         s = t = 0.0
@@ -72,23 +72,32 @@ def segment_segment(a0: Array, a1: Array, b0: Array, b1: Array) -> float:
         s = 0.0
         t = _clamp01(f / ee)
     else:
-        c = d1 @ r
+        c = ux * rx + uy * ry + uz * rz
         if ee <= eps:
             t = 0.0
             s = _clamp01(-c / aa)
         else:
-            b = d1 @ d2
-            den = aa * ee - b * b
-            s = _clamp01((b * f - c * ee) / den) if den > eps * aa * ee else 0.0
-            t = (b * s + f) / ee
+            bb = ux * vx + uy * vy + uz * vz
+            den = aa * ee - bb * bb
+            s = _clamp01((bb * f - c * ee) / den) if den > eps * aa * ee else 0.0
+            t = (bb * s + f) / ee
             if t < 0.0:
                 t = 0.0
                 s = _clamp01(-c / aa)
             elif t > 1.0:
                 t = 1.0
-                s = _clamp01((b - c) / aa)
-    dx = a0 + s * d1 - (b0 + t * d2)
-    return math.sqrt(dx @ dx)
+                s = _clamp01((bb - c) / aa)
+    dx = rx + s * ux - t * vx
+    dy = ry + s * uy - t * vy
+    dz = rz + s * uz - t * vz
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True)
+def segment_segment(a0: Array, a1: Array, b0: Array, b1: Array) -> float:
+    """Distance (m) between segments a0–a1 and b0–b1 (3,) (Ericson §5.1.9)."""
+    return _segments(a0[0], a0[1], a0[2], a1[0] - a0[0], a1[1] - a0[1], a1[2] - a0[2],
+                     b0[0], b0[1], b0[2], b1[0] - b0[0], b1[1] - b0[1], b1[2] - b0[2])
 
 
 @njit(cache=True, inline="always")
@@ -175,28 +184,42 @@ def segment_box(p0: Array, p1: Array, half: Array) -> float:
 @njit(cache=True)
 def body_frames(q: Array, chain: Array, out: Array) -> None:
     """Poses (8, 4, 4) of base_link, link_1..link_6 and tool0 in base_link for joints q (6,)
-    (URDF rad). ``chain`` (130,): joint origins (6×16), axes (6×3), T_link6_tool0 (16)."""
-    out[0] = np.eye(4)
+    (URDF rad). ``chain`` (130,): joint origins (6×16), axes (6×3), T_link6_tool0 (16).
+    Written without temporaries: it runs for every frame of every evaluation."""
+    for r in range(4):
+        for c in range(4):
+            out[0, r, c] = 1.0 if r == c else 0.0
+    A = np.empty((3, 4))
     for k in range(6):
-        o = chain[16 * k:16 * k + 16].reshape((4, 4))
-        ax = chain[96 + 3 * k:99 + 3 * k]
-        c, s = math.cos(q[k]), math.sin(q[k])
-        x, y, z = ax[0], ax[1], ax[2]
-        R = np.empty((4, 4))
-        R[0, 0] = c + x * x * (1 - c)
-        R[0, 1] = x * y * (1 - c) - z * s
-        R[0, 2] = x * z * (1 - c) + y * s
-        R[1, 0] = y * x * (1 - c) + z * s
-        R[1, 1] = c + y * y * (1 - c)
-        R[1, 2] = y * z * (1 - c) - x * s
-        R[2, 0] = z * x * (1 - c) - y * s
-        R[2, 1] = z * y * (1 - c) + x * s
-        R[2, 2] = c + z * z * (1 - c)
-        R[:3, 3] = 0.0
-        R[3, :3] = 0.0
-        R[3, 3] = 1.0
-        out[k + 1] = out[k] @ o @ R
-    out[7] = out[6] @ chain[114:130].reshape((4, 4))
+        o = 16 * k
+        for r in range(3):             # A = out[k] · origin_k (top three rows)
+            for c in range(4):
+                v = out[k, r, 3] if c == 3 else 0.0
+                for m in range(3):
+                    v += out[k, r, m] * chain[o + 4 * m + c]
+                A[r, c] = v
+        x, y, z = chain[96 + 3 * k], chain[97 + 3 * k], chain[98 + 3 * k]
+        cq, sq = math.cos(q[k]), math.sin(q[k])
+        t = 1.0 - cq
+        R00, R01, R02 = cq + x * x * t, x * y * t - z * sq, x * z * t + y * sq
+        R10, R11, R12 = y * x * t + z * sq, cq + y * y * t, y * z * t - x * sq
+        R20, R21, R22 = z * x * t - y * sq, z * y * t + x * sq, cq + z * z * t
+        for r in range(3):             # out[k+1] = A · Rot(axis_k, q_k)
+            a0, a1, a2 = A[r, 0], A[r, 1], A[r, 2]
+            out[k + 1, r, 0] = a0 * R00 + a1 * R10 + a2 * R20
+            out[k + 1, r, 1] = a0 * R01 + a1 * R11 + a2 * R21
+            out[k + 1, r, 2] = a0 * R02 + a1 * R12 + a2 * R22
+            out[k + 1, r, 3] = A[r, 3]
+        out[k + 1, 3, :3] = 0.0
+        out[k + 1, 3, 3] = 1.0
+    for r in range(3):                 # tool0 = link_6 · T_link6_tool0
+        for c in range(4):
+            v = out[6, r, 3] if c == 3 else 0.0
+            for m in range(3):
+                v += out[6, r, m] * chain[114 + 4 * m + c]
+            out[7, r, c] = v
+    out[7, 3, :3] = 0.0
+    out[7, 3, 3] = 1.0
 
 
 @njit(cache=True)
@@ -231,7 +254,11 @@ def _check_value(kind: int, a: int, b: int, ends: Array, cap_r: Array, planes: A
                 pb0[r] += boxes[b, 4 * r + m] * ends[a, 0, m]
                 pb1[r] += boxes[b, 4 * r + m] * ends[a, 1, m]
         return segment_box(pb0, pb1, boxes[b, 12:15]) - cap_r[a]
-    return (segment_segment(ends[a, 0], ends[a, 1], ends[b, 0], ends[b, 1])
+    e = ends
+    return (_segments(e[a, 0, 0], e[a, 0, 1], e[a, 0, 2], e[a, 1, 0] - e[a, 0, 0],
+                      e[a, 1, 1] - e[a, 0, 1], e[a, 1, 2] - e[a, 0, 2],
+                      e[b, 0, 0], e[b, 0, 1], e[b, 0, 2], e[b, 1, 0] - e[b, 0, 0],
+                      e[b, 1, 1] - e[b, 0, 1], e[b, 1, 2] - e[b, 0, 2])
             - cap_r[a] - cap_r[b])
 
 
@@ -267,6 +294,28 @@ def frame_clearance(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: 
             best = v
             best_k = k
     return best, best_k
+
+
+@njit(cache=True)
+def path_clearance(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: Array,
+                   cap_r: Array, planes: Array, boxes: Array, checks: NDArray[np.int64],
+                   frames: Array, ends: Array) -> tuple[float, int, int]:
+    """(smallest check value, its frame, its check) over the frames of q (M, 6) without NaN;
+    (inf, −1, −1) when nothing is checked. Each frame's search is bounded by the running
+    minimum, so most pairs are skipped by their midpoint bound."""
+    best, best_i, best_k = math.inf, -1, -1
+    if checks.shape[0] == 0:
+        return best, best_i, best_k
+    for i in range(q.shape[0]):
+        ok = True
+        for k in range(6):
+            ok = ok and not math.isnan(q[i, k])
+        if ok:
+            v, kc = frame_clearance(q[i], chain, cap_body, cap_p, cap_r, planes, boxes, checks,
+                                    best, frames, ends)
+            if kc >= 0:
+                best, best_i, best_k = v, i, kc
+    return best, best_i, best_k
 
 
 @njit(cache=True)

@@ -21,6 +21,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from humrep_lab.cell.clearance import Scene, path_clearance
 from humrep_lab.geometry import inv, make_pose, rot_z
 from humrep_lab.mapping.cost import ExponentialCost
 from humrep_lab.mapping.paths import select_wrist, unwrap_path, wrist_flips
@@ -78,7 +79,9 @@ class Evaluation:
     (P, 8); ``peak`` (P, 8, 6) max utilisation per joint; ``position_margin`` (P, 8, 6) rad
     (< 0: outside a limit); ``reach_margin`` (P, 8) m (< 0: some frame out of reach);
     ``singular_frames``/``unreachable_frames`` (P, 8) counts; ``acc_peak`` (P, 8, 6) or None;
-    ``start_position`` (P, 3) flange origin at the first frame in base.
+    ``start_position`` (P, 3) flange origin at the first frame in base; ``clearance`` (P, 8) m,
+    the smallest signed distance of the scene's checks over all frames (inf without a scene),
+    with its ``clearance_frame`` and ``clearance_check`` (P, 8) indices (−1: none).
     """
 
     q: Array
@@ -91,6 +94,9 @@ class Evaluation:
     unreachable_frames: NDArray[np.int_]
     acc_peak: Array | None
     start_position: Array
+    clearance: Array
+    clearance_frame: NDArray[np.int_]
+    clearance_check: NDArray[np.int_]
 
 
 @njit(cache=True, inline="always")
@@ -133,17 +139,22 @@ def reach_margin(model: RobotModel, T_R_EE: Array) -> Array:
  _C_LEN) = (int(v) for v in np.cumsum([0, 16, 8, 6, 6, 3, 6, 6, 6, 1, 6, 4]))
 # Layout of the per-(placement, branch) figures
 _F_COST, _F_PEAK, _F_POS, _F_REACH = 0, 1, 7, 13
-_F_SING, _F_UNREACH, _F_ACC, _F_LEN = 14, 15, 16, 22
+_F_SING, _F_UNREACH, _F_ACC, _F_CLEAR, _F_CLEAR_FRAME, _F_CLEAR_CHECK, _F_LEN = (
+    14, 15, 16, 22, 23, 24, 25)
 
 
 @njit(cache=True, error_model="numpy")
 def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.int64],
                      consts: Array, q: Array, u: Array, figures: Array, start: Array,
-                     with_acc: bool) -> None:
+                     with_acc: bool, chain: Array, cap_body: NDArray[np.int64], cap_p: Array,
+                     cap_r: Array, planes: Array, boxes: Array,
+                     checks: NDArray[np.int64]) -> None:
     """Fill the outputs of :func:`evaluate`: q (P, M, K, 6), u (P, M−1, K, 6), figures
     (P, K, _F_LEN) and start (P, 3). Figures per element are those of ``robot.limits``
     (velocity/position/acceleration in the FANUC convention) and ``mapping.cost``:
-    tests/mapping/test_evaluate.py holds the kernel to both."""
+    tests/mapping/test_evaluate.py holds the kernel to both. The clearance figures are
+    :func:`humrep_lab.cell.clearance.frame_clearance` over the reachable frames (the scene's
+    arrays follow ``with_acc``; no checks: inf)."""
     P, M, K = X.shape[0], T_c_EE.shape[0], branches.shape[0]
     T_root_base = consts[_C_ROOT:_C_GEOM].reshape((4, 4))
     geometry, offsets = consts[_C_GEOM:_C_OFF], consts[_C_OFF:_C_SIGN]
@@ -166,6 +177,8 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
     c_b = (math.exp(mult * brk) - 1.0) / denom
     slope = (at_two - c_b) / (2.0 - brk)
     with_acc = with_acc and M > 2
+    frames = np.empty((8, 4, 4))
+    ends = np.empty((cap_body.shape[0], 2, 3))
     for p in range(P):
         cy, sy = math.cos(X[p, 0]), math.sin(X[p, 0])
         for i in range(M):
@@ -236,6 +249,11 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
                     total += (math.expm1(mult * min(ui, brk)) / denom if ui <= brk
                               else c_b + slope * (ui - brk))
             figures[p, kb, _F_COST] = total
+            clear, clear_i, clear_k = path_clearance(path, chain, cap_body, cap_p, cap_r,
+                                                     planes, boxes, checks, frames, ends)
+            figures[p, kb, _F_CLEAR] = clear
+            figures[p, kb, _F_CLEAR_FRAME] = clear_i
+            figures[p, kb, _F_CLEAR_CHECK] = clear_k
             if with_acc:
                 for k in range(6):
                     figures[p, kb, _F_ACC + k] = 0.0
@@ -273,23 +291,35 @@ _DEFAULT_COST = ExponentialCost()
 
 
 def evaluate(model: RobotModel, motion: FlangeMotion, x: ArrayLike,
-             cost: ExponentialCost | None = None, branch: int | None = None) -> Evaluation:
+             cost: ExponentialCost | None = None, branch: int | None = None,
+             scene: Scene | None = None) -> Evaluation:
     """Solve, connect and score the flange motion for placements x (P, 4) (or (4,)).
 
     With ``branch`` only the path starting in that branch is built (the branch axis of every
     result then has length 1): what an optimizer over the placement needs, at 1/8 the work.
+    With ``scene`` (:func:`humrep_lab.cell.clearance.build_scene`) every frame's clearance is
+    computed too.
     """
     X = np.atleast_2d(np.asarray(x, dtype=float))
     branches = _ALL_BRANCHES if branch is None else np.array([branch])
-    return _Buffers(model, motion, cost, branches, len(X)).run(X)
+    return _Buffers(model, motion, cost, branches, len(X), scene).run(X)
+
+
+def _no_scene(model: RobotModel) -> tuple:
+    """Scene arguments of the kernel with no check (clearance not evaluated)."""
+    from humrep_lab.cell.clearance import chain_constants
+
+    return (chain_constants(model), np.zeros(0, dtype=np.int64), np.zeros((0, 2, 3)),
+            np.zeros(0), np.zeros((0, 4)), np.zeros((0, 15)), np.zeros((0, 3), dtype=np.int64))
 
 
 class _Buffers:
     """Constants and output arrays of the compiled pass for P placements × the branches."""
 
     def __init__(self, model: RobotModel, motion: FlangeMotion, cost: ExponentialCost | None,
-                 branches: NDArray[np.int64], P: int) -> None:
+                 branches: NDArray[np.int64], P: int, scene: Scene | None = None) -> None:
         M, K = len(motion.T_c_EE), len(branches)
+        self.scene_args = _no_scene(model) if scene is None else scene.arrays
         self.T_c_EE = np.ascontiguousarray(motion.T_c_EE)
         self.dt = np.ascontiguousarray(motion.dt)
         self.branches = branches
@@ -304,14 +334,16 @@ class _Buffers:
         f = self.f
         _evaluate_kernel(self.T_c_EE, self.dt, np.ascontiguousarray(X, dtype=float),
                          self.branches, self.consts, self.q, self.u, f, self.start,
-                         self.with_acc)
+                         self.with_acc, *self.scene_args)
         return Evaluation(q=self.q, utilisation=self.u, cost=f[..., _F_COST],
                           peak=f[..., _F_PEAK:_F_POS], position_margin=f[..., _F_POS:_F_REACH],
                           reach_margin=f[..., _F_REACH],
                           singular_frames=f[..., _F_SING].astype(np.int64),
                           unreachable_frames=f[..., _F_UNREACH].astype(np.int64),
-                          acc_peak=f[..., _F_ACC:_F_LEN] if self.with_acc else None,
-                          start_position=self.start)
+                          acc_peak=f[..., _F_ACC:_F_CLEAR] if self.with_acc else None,
+                          start_position=self.start, clearance=f[..., _F_CLEAR],
+                          clearance_frame=f[..., _F_CLEAR_FRAME].astype(np.int64),
+                          clearance_check=f[..., _F_CLEAR_CHECK].astype(np.int64))
 
 
 class BranchEvaluator:
@@ -323,8 +355,8 @@ class BranchEvaluator:
     """
 
     def __init__(self, model: RobotModel, motion: FlangeMotion, branch: int,
-                 cost: ExponentialCost | None = None) -> None:
-        self._buffers = _Buffers(model, motion, cost, np.array([branch]), 1)
+                 cost: ExponentialCost | None = None, scene: Scene | None = None) -> None:
+        self._buffers = _Buffers(model, motion, cost, np.array([branch]), 1, scene)
         self._X = np.empty((1, 4))
 
     def __call__(self, x: ArrayLike) -> Evaluation:

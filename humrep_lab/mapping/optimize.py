@@ -4,8 +4,11 @@ Decision: ``x = (yaw, tx, ty, tz)`` (rad, m; see :mod:`humrep_lab.mapping.evalua
 IK branch the joint path starts in. Every frame is solved exactly by the analytic IK, so the
 tracking error is round-off, not optimizer residue. Constraints: joint position limits and
 joint speed limits in the controller's convention at every frame, every frame reachable and
-away from singularities, the start flange position inside a workspace box, and optional
-acceleration limits. Objective: the reference's exponential velocity-utilisation cost.
+away from singularities, the start flange position inside a workspace box, optional
+acceleration limits, and the clearance of every link and the specimen to the cell (floor,
+pedestal, keep-out boxes) and to the robot itself at every frame, at least the cell's margin
+(:mod:`humrep_lab.cell.clearance`; one constraint: the smallest signed distance over frames
+and checks). Objective: the reference's exponential velocity-utilisation cost.
 
 Search: (1) a coarse grid of yaw × distance × height, all 8 branches, evaluated in one
 batch on a subsampled trajectory; (2) NLopt COBYLA from the best few grid points at an
@@ -28,6 +31,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from humrep_lab.cell.cell import Cell, default_cell
+from humrep_lab.cell.clearance import Scene, build_scene, trajectory_clearance
+from humrep_lab.cell.specimen import Specimen
 from humrep_lab.geometry import log_so3
 from humrep_lab.mapping.cost import ExponentialCost
 from humrep_lab.mapping.evaluate import (
@@ -90,6 +96,9 @@ class MappingSettings:
     warm_radius_deg: float = 10.0
     workspace: WorkspaceBox = field(default_factory=WorkspaceBox)
     cost: ExponentialCost = field(default_factory=ExponentialCost)
+    cell: Cell = field(default_factory=default_cell)   # floor, pedestal, boxes, margin
+    clearance: bool = True            # clearance constraints (False: the study's search)
+    exchange_clearance_m: float = 0.02   # exchange frames within this of the margin
 
     def __post_init__(self) -> None:
         for name in ("local_solver", "warm_solver"):
@@ -123,6 +132,10 @@ class MappingResult:
     settings: MappingSettings
     tolerance_mm_deg: tuple[float, float] | None = None   # pose tolerance used to shave peaks
     exact_peak_utilisation: Array | None = None           # (6,) before shaving, if shaved
+    min_clearance_m: float = float("inf")     # smallest signed distance over frames (no scene: inf)
+    clearance_frame: int = -1                 # its frame index
+    clearance_pair: str = "none"              # which shapes ("forearm (link_4) vs floor")
+    scene: Scene | None = field(default=None, repr=False, compare=False)
 
     @property
     def max_utilisation(self) -> float:
@@ -152,23 +165,29 @@ def _motion_at(full: FlangeMotion, times: Array, idx: NDArray[np.int_]) -> Flang
 
 
 def _constraint_table(ev: Evaluation, s: MappingSettings, strict: bool = False) -> Array:
-    """Constraint values g <= 0, (P, K, 19) for every placement and branch (NaN → violated):
-    6 speed peaks, 6 position margins, reach, 6 workspace-box faces. Unless ``strict``, the
+    """Constraint values g <= 0, (P, K, 20) for every placement and branch (NaN → violated):
+    6 speed peaks, 6 position margins, reach, 6 workspace-box faces, clearance (the cell's
+    margin minus the smallest clearance, at least −1 m). Unless ``strict``, the
     search keeps the settings' small safety margins from the speed and position limits, so
     that round-off at a boundary never decides feasibility."""
     u_max = s.max_utilisation - (0.0 if strict else s.utilisation_margin)
     m_min = 0.0 if strict else np.radians(s.position_margin_deg)
-    prm = np.array([u_max, m_min, s.reach_safety_m, *s.workspace.lower, *s.workspace.upper])
-    g = np.empty((*ev.cost.shape, 19))
-    _fill_constraints(ev.peak, ev.position_margin, ev.reach_margin, ev.start_position, prm, g)
+    prm = np.array([u_max, m_min, s.reach_safety_m, *s.workspace.lower, *s.workspace.upper,
+                    s.cell.margin])
+    g = np.empty((*ev.cost.shape, N_CONSTRAINTS))
+    _fill_constraints(ev.peak, ev.position_margin, ev.reach_margin, ev.start_position,
+                      ev.clearance, prm, g)
     return g
 
 
+N_CONSTRAINTS = 20
+
+
 @njit(cache=True)
-def _fill_constraints(peak: Array, pos_margin: Array, reach: Array, start: Array, prm: Array,
-                      g: Array) -> None:
-    """g (P, K, 19) of :func:`_constraint_table`; ``prm`` = (allowed peak, position margin,
-    reach safety, box lower (3), box upper (3))."""
+def _fill_constraints(peak: Array, pos_margin: Array, reach: Array, start: Array,
+                      clearance: Array, prm: Array, g: Array) -> None:
+    """g (P, K, 20) of :func:`_constraint_table`; ``prm`` = (allowed peak, position margin,
+    reach safety, box lower (3), box upper (3), clearance margin)."""
     for p in range(g.shape[0]):
         for b in range(g.shape[1]):
             for k in range(6):
@@ -178,14 +197,15 @@ def _fill_constraints(peak: Array, pos_margin: Array, reach: Array, start: Array
             for k in range(3):
                 g[p, b, 13 + k] = prm[3 + k] - start[p, k]
                 g[p, b, 16 + k] = start[p, k] - prm[6 + k]
-            for k in range(19):
+            g[p, b, 19] = max(prm[9] - clearance[p, b], -1.0)
+            for k in range(20):
                 if math.isnan(g[p, b, k]):
                     g[p, b, k] = 1.0
 
 
 def _constraints(ev: Evaluation, p: int, b: int, s: MappingSettings,
                  strict: bool = False) -> Array:
-    """Constraint values g <= 0 (19,) of placement p, branch b."""
+    """Constraint values g <= 0 (20,) of placement p, branch b."""
     return _constraint_table(ev, s, strict)[p, b]
 
 
@@ -210,10 +230,10 @@ class _Problem:
     """COBYLA objective/constraints for one starting branch at one sampling of the motion."""
 
     def __init__(self, model: RobotModel, motion: FlangeMotion, branch: int,
-                 s: MappingSettings) -> None:
+                 s: MappingSettings, scene: Scene | None = None) -> None:
         self.model, self.motion, self.branch, self.s = model, motion, branch, s
         self.evals = 0
-        self._evaluator = BranchEvaluator(model, motion, branch, s.cost)
+        self._evaluator = BranchEvaluator(model, motion, branch, s.cost, scene)
         self._x: Array | None = None
         self._ev: Evaluation | None = None
 
@@ -236,7 +256,7 @@ class _Problem:
         """COBYLA from x0; ``step_scale`` < 1 for a start already close to the optimum."""
         opt = nlopt.opt(nlopt.LN_COBYLA, 4)
         opt.set_min_objective(self.objective)
-        opt.add_inequality_mconstraint(self.constraints, np.full(19, 1e-9))
+        opt.add_inequality_mconstraint(self.constraints, np.full(N_CONSTRAINTS, 1e-9))
         opt.set_xtol_abs([self.s.xtol_rad, self.s.xtol_m, self.s.xtol_m, self.s.xtol_m])
         opt.set_initial_step(step_scale * np.array([np.radians(15.0), 0.05, 0.05, 0.05]))
         opt.set_ftol_rel(self.s.ftol_rel)
@@ -248,7 +268,8 @@ class _Problem:
 
 
 def _local_solve(model: RobotModel, motion: FlangeMotion, x0: Array, branch: int,
-                 s: MappingSettings, warm: bool) -> tuple[Array, int]:
+                 s: MappingSettings, warm: bool, scene: Scene | None = None
+                 ) -> tuple[Array, int]:
     """Local refinement from x0 with the solver the settings name for a warm or a grid start:
     SLSQP with analytic gradients inside a box around x0 (falling back to COBYLA if it does
     not end feasible), or COBYLA. Returns x and the number of evaluations."""
@@ -259,10 +280,10 @@ def _local_solve(model: RobotModel, motion: FlangeMotion, x0: Array, branch: int
         prob_g = GradientProblem(model, motion, branch, s)
         x = prob_g.solve(x0, s.gradient_iterations, radius_m, np.radians(radius_deg))
         evals += prob_g.evals
-        if _key(evaluate(model, motion, x[None], s.cost, branch), s)[0] == 0.0:
+        if _key(evaluate(model, motion, x[None], s.cost, branch, scene), s)[0] == 0.0:
             return x, evals + 1
         x0 = x
-    prob = _Problem(model, motion, branch, s)
+    prob = _Problem(model, motion, branch, s, scene)
     x = prob.solve(x0, s.max_evals)
     return x, evals + prob.evals
 
@@ -276,13 +297,17 @@ def _key(ev: Evaluation, s: MappingSettings) -> tuple[float, float]:
 def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
                    model: RobotModel | None = None, settings: MappingSettings | None = None,
                    warm_start: MappingResult | tuple[Array, int] | None = None,
-                   seeds: tuple[tuple[Array, int], ...] = ()) -> MappingResult:
+                   seeds: tuple[tuple[Array, int], ...] = (),
+                   specimen: Specimen | None = None) -> MappingResult:
     """Map humerus poses ``T_MC_H`` (N, 4, 4) at ``times`` (N,) with tool frame ``T_EE_H``.
 
     With ``warm_start`` (e.g. the result for the virtual tool frame, when the physical one was
     measured after clamping) the grid is skipped and SLSQP with analytic gradients starts from
     its placement and branch (COBYLA if that does not end feasible). ``seeds`` adds (x, branch)
-    starts to the grid's (e.g. a neighbouring tool frame's optimum).
+    starts to the grid's (e.g. a neighbouring tool frame's optimum). Clearances (unless
+    ``settings.clearance`` is False) are those of ``settings.cell`` with the robot's links and,
+    when given, the ``specimen`` on this tool frame
+    (:func:`humrep_lab.cell.specimen.specimen_for_trajectory` builds a trial's).
     """
     t_start = time.perf_counter()
     model = model or m20ia()
@@ -291,6 +316,7 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     n = len(times)
     rate = 1.0 / float(np.median(np.diff(times)))
     full = FlangeMotion.from_humerus(times, T_MC_H, T_EE_H)
+    scene = build_scene(s.cell, specimen, T_EE_H, model) if s.clearance else None
     evals = 0
 
     refine_idx = _subsample(n, rate, s.refine_rate_hz)
@@ -303,7 +329,7 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     else:
         coarse = _motion_at(full, times, _subsample(n, rate, s.coarse_rate_hz))
         X = _grid(s)
-        ev = evaluate(model, coarse, X, s.cost)
+        ev = evaluate(model, coarse, X, s.cost, scene=scene)
         evals += len(X)
         viol, cost = _score(ev, s)
         seen = {b for _, b in candidates}
@@ -319,14 +345,17 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     # while no feasible solution has been found.
     ranked = []
     for x0, b in candidates:
-        ranked.append((_key(evaluate(model, refine, x0[None], s.cost, b), s), x0, b))
+        ranked.append((_key(evaluate(model, refine, x0[None], s.cost, b, scene), s), x0, b))
         evals += 1
     ranked.sort(key=lambda r: r[0])
     best: tuple[tuple[float, float], Array, int] | None = None
-    for _, x0, b in ranked:
-        x, n_evals = _local_solve(model, refine, x0, b, s, warm=warm_start is not None)
+    for key0, x0, b in ranked:
+        x, n_evals = _local_solve(model, refine, x0, b, s, warm=warm_start is not None,
+                                  scene=scene)
         evals += n_evals + 1
-        key = _key(evaluate(model, refine, x[None], s.cost, b), s)
+        key = _key(evaluate(model, refine, x[None], s.cost, b, scene), s)
+        if key0 < key:             # a local solver's end point is never worse than its start
+            x, key = x0, key0
         if best is None or key < best[0]:
             best = (key, x, b)
         if best[0][0] == 0.0:
@@ -334,7 +363,7 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     assert best is not None
     _, x, b = best
 
-    ev = evaluate(model, full, x[None], s.cost, b)
+    ev = evaluate(model, full, x[None], s.cost, b, scene)
     evals += 1
     # Subsampling averages speeds over a sampling interval and can hide a peak. Exchange
     # method: add the frame pairs where the full-rate speed is near or over the allowed peak
@@ -348,30 +377,39 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
         u = ev.utilisation[0, :, 0, :]
         hot = np.flatnonzero(~np.all(u <= s.exchange_threshold * u_allowed, axis=1))
         extreme = np.argmin(position_margin(ev.q[0, :, 0, :], model.limits), axis=0)
-        grown = np.union1d(idx, np.concatenate([hot, hot + 1, extreme]))
+        close = np.zeros(0, dtype=np.int64)
+        if scene is not None:      # frames near or past the clearance margin
+            per_frame = trajectory_clearance(scene, ev.q[0, :, 0, :]).per_frame
+            close = np.flatnonzero(~(per_frame >= s.cell.margin + s.exchange_clearance_m))
+        grown = np.union1d(idx, np.concatenate([hot, hot + 1, extreme, close]))
         if len(grown) == len(idx):
             break
         idx = grown
-        prob = _Problem(model, _motion_at(full, times, idx), b, s)
+        prob = _Problem(model, _motion_at(full, times, idx), b, s, scene)
         x_c = prob.solve(x, s.exchange_evals, step_scale=0.3)
-        ev_c = evaluate(model, full, x_c[None], s.cost, b)
+        ev_c = evaluate(model, full, x_c[None], s.cost, b, scene)
         evals += prob.evals + 1
         if _key(ev_c, s) < _key(ev, s):
             x, ev = x_c, ev_c
     if _key(ev, s)[0] > 0 and s.polish_evals > 0:
-        prob = _Problem(model, full, b, s)
+        prob = _Problem(model, full, b, s, scene)
         x_p = prob.solve(x, s.polish_evals)
         evals += prob.evals + 1
-        ev_p = evaluate(model, full, x_p[None], s.cost, b)
+        ev_p = evaluate(model, full, x_p[None], s.cost, b, scene)
         if _key(ev_p, s) < _key(ev, s):
             x, ev = x_p, ev_p
+    for x_s, b_s in seeds:            # the result is never worse than a seed, at the full rate
+        ev_s = evaluate(model, full, np.asarray(x_s, float)[None], s.cost, int(b_s), scene)
+        evals += 1
+        if _key(ev_s, s) < _key(ev, s):
+            x, b, ev = np.asarray(x_s, float), int(b_s), ev_s
     return _result(model, full, times, np.asarray(T_EE_H, float), x, b, ev, s, evals,
-                   time.perf_counter() - t_start)
+                   time.perf_counter() - t_start, scene)
 
 
 def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array, x: Array,
-            b: int, ev: Evaluation, s: MappingSettings, evals: int, seconds: float
-            ) -> MappingResult:
+            b: int, ev: Evaluation, s: MappingSettings, evals: int, seconds: float,
+            scene: Scene | None = None) -> MappingResult:
     q = ev.q[0, :, 0, :]
     g = _constraints(ev, 0, 0, s, strict=True)
     reasons = []
@@ -407,6 +445,13 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
         reasons.append("start pose outside the workspace box")
     if ev.acc_peak is not None and np.any(ev.acc_peak[0, 0] > 1.0):
         reasons.append("acceleration limit exceeded")
+    clear = float(ev.clearance[0, 0])
+    clear_i = int(ev.clearance_frame[0, 0])
+    pair = scene.check_name(int(ev.clearance_check[0, 0])) if scene is not None else "none"
+    if scene is not None and clear_i >= 0 and clear < s.cell.margin:
+        what = (f"collision {pair}: depth {-clear * 1000:.0f} mm" if clear < 0 else
+                f"clearance {pair} {clear * 1000:.0f} mm < margin {s.cell.margin * 1000:.0f} mm")
+        reasons.append(f"{what} at t = {times[clear_i]:.3f} s (frame {clear_i})")
     T_des = flange_in_base(motion, x[None])[0] @ T_EE_H           # humerus poses in base
     with np.errstate(invalid="ignore"):
         T_fk = fk(model, q, T_EE_H)
@@ -426,13 +471,14 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
         peak_utilisation=peak, peak_frame=peak_frame, position_margin=ev.position_margin[0, 0],
         reach_margin_m=float(ev.reach_margin[0, 0]), singular_frames=int(ev.singular_frames[0, 0]),
         max_pos_err_mm=pos_err * 1000.0, max_rot_err_deg=float(np.degrees(rot_err)),
-        evaluations=evals, seconds=seconds, settings=s)
+        evaluations=evals, seconds=seconds, settings=s, min_clearance_m=clear,
+        clearance_frame=clear_i, clearance_pair=pair, scene=scene)
 
 
 def _with_joints(model: RobotModel, ev: Evaluation, q: Array, dt: Array,
-                 s: MappingSettings) -> Evaluation:
+                 s: MappingSettings, scene: Scene | None = None) -> Evaluation:
     """A single-placement, single-branch evaluation with the joint path replaced by ``q``
-    (N, 6): speeds, cost and margins recomputed; reach and singular counts kept."""
+    (N, 6): speeds, cost, margins and clearance recomputed; reach and singular counts kept."""
     qd = np.diff(q, axis=0) / dt[:, None]
     u = velocity_utilisation(qd, model.limits)
     lim = model.limits
@@ -441,8 +487,14 @@ def _with_joints(model: RobotModel, ev: Evaluation, q: Array, dt: Array,
     if lim.acceleration is not None and len(q) > 2:
         qdd = np.diff(qd, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
         acc = np.max(acceleration_utilisation(qdd, lim), axis=0)[None, None]
+    clear = {}
+    if scene is not None:
+        c = trajectory_clearance(scene, q)
+        k = int(c.check[c.frame]) if c.frame >= 0 else -1
+        clear = {"clearance": np.array([[c.minimum]]),
+                 "clearance_frame": np.array([[c.frame]]), "clearance_check": np.array([[k]])}
     return dataclasses.replace(
-        ev, q=q[None, :, None, :], utilisation=u[None, :, None, :],
+        ev, **clear, q=q[None, :, None, :], utilisation=u[None, :, None, :],
         cost=np.array([[float(np.sum(s.cost(u)))]]), peak=u.max(axis=0)[None, None],
         position_margin=margin[None, None], acc_peak=acc)
 
@@ -460,10 +512,11 @@ def apply_tolerance(result: MappingResult, T_MC_H: Array, *, pos_tol_mm: float,
     T_R_H = result.T_R_MC @ np.asarray(T_MC_H, dtype=float)
     shaved = shave_peaks(model, result.q, result.times, T_R_H, result.T_EE_H,
                          pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg)
-    ev = evaluate(model, motion, result.x[None], s.cost, result.branch)
-    ev = _with_joints(model, ev, shaved.q, np.diff(result.times), s)
+    ev = evaluate(model, motion, result.x[None], s.cost, result.branch, result.scene)
+    ev = _with_joints(model, ev, shaved.q, np.diff(result.times), s, result.scene)
     out = _result(model, motion, result.times, result.T_EE_H, result.x, result.branch, ev, s,
-                  result.evaluations + 1, result.seconds + time.perf_counter() - t0)
+                  result.evaluations + 1, result.seconds + time.perf_counter() - t0,
+                  result.scene)
     return dataclasses.replace(out, tolerance_mm_deg=(pos_tol_mm, rot_tol_deg),
                                exact_peak_utilisation=result.peak_utilisation)
 

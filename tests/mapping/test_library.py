@@ -95,8 +95,9 @@ def library(tmp_path_factory, smooth):
     write_trial(trials / "sub" / "b_lift.smoothFrames.txt", t,
                 downward(n, [0.3, 0.2, 1.0], [0.05, -0.03, 0.08]))
     write_trial(trials / "c_far.csv", t, downward(n, [0.0, 0.0, 1.0], [5.0, 0.0, 0.0]))
-    # a 3 Hz ±30° swing about the GH centre: only some clamp positions keep it within the limits
-    swing = rot_y(np.radians(30.0) * np.sin(2 * np.pi * 3.0 * t)) @ rot_y(np.radians(100.0))
+    # a 2.8 Hz ±30° swing about the GH centre: only some clamp positions keep it within the
+    # limits and clear of the floor (at 3 Hz the only fast-enough placement hit the floor)
+    swing = rot_y(np.radians(30.0) * np.sin(2 * np.pi * 2.8 * t)) @ rot_y(np.radians(100.0))
     write_trial(trials / "e_swing.csv", t, make_pose(swing, np.broadcast_to([0.3, 0.2, 1.0],
                                                                              (n, 3))))
     (trials / "d_broken.csv").write_text("# format: \"humrep-trajectory\"\nt,hum_px\n0,oops\n")
