@@ -101,6 +101,7 @@ class Cell:
                                    field="cell.floor_z_m", expected="< 0 m with a pedestal")
         if self.T_R_OT is not None:
             T = np.asarray(self.T_R_OT, dtype=float)
+            object.__setattr__(self, "T_R_OT", tuple(tuple(float(v) for v in r) for r in T))
             if T.shape != (4, 4) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3),
                                                      atol=1e-6):
                 raise InputFormatError("not a rigid 4x4 pose", field="cell.tracker.T_R_OT")
@@ -161,6 +162,16 @@ def load_cell(path: str | Path) -> Cell:
         raise InputFormatError("no such file", path=path) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputFormatError(f"not valid TOML: {exc}", path=path) from None
+    try:
+        return _cell_from(data, path)
+    except InputFormatError as exc:
+        if exc.path is not None:
+            raise
+        raise InputFormatError(exc.problem, path=path, field=exc.field,
+                               expected=exc.expected) from None
+
+
+def _cell_from(data: dict, path: Path) -> Cell:
     cell = data.get("cell")
     if not isinstance(cell, dict):
         raise InputFormatError("no [cell] table", path=path, field="cell")
@@ -194,29 +205,31 @@ def load_cell(path: str | Path) -> Cell:
             raise InputFormatError(f"{rows!r}", path=path, field="cell.tracker.T_R_OT",
                                    expected="4 rows of 4 numbers")
         T_R_OT = tuple(_floats(r, 4, "cell.tracker.T_R_OT", path) for r in rows)
-    try:
-        return Cell(name=str(cell.get("name", path.stem)),
-                    floor_z=_number(cell, "floor_z_m", Cell.floor_z, "cell", path),
-                    pedestal=pedestal, keep_out=tuple(boxes),
-                    margin=_number(cell, "margin_m", Cell.margin, "cell", path), T_R_OT=T_R_OT)
-    except InputFormatError as exc:
-        raise InputFormatError(exc.problem, path=path, field=exc.field,
-                               expected=exc.expected) from None
+    return Cell(name=str(cell.get("name", path.stem)),
+                floor_z=_number(cell, "floor_z_m", Cell.floor_z, "cell", path),
+                pedestal=pedestal, keep_out=tuple(boxes),
+                margin=_number(cell, "margin_m", Cell.margin, "cell", path), T_R_OT=T_R_OT)
 
 
 def cell_toml(cell: Cell) -> str:
     """The TOML text of a cell (``load_cell`` reads it back to an equal cell)."""
-    lines = ["[cell]", f"name = {_q(cell.name)}", f"floor_z_m = {cell.floor_z!r}",
-             f"margin_m = {cell.margin!r}"]
+    lines = ["[cell]", f"name = {_q(cell.name)}", f"floor_z_m = {float(cell.floor_z)!r}",
+             f"margin_m = {float(cell.margin)!r}"]
     if cell.pedestal is not None:
-        lines += ["", "[cell.pedestal]", f"size_m = {list(cell.pedestal.size)!r}",
-                  f"center_m = {list(cell.pedestal.center)!r}"]
+        lines += ["", "[cell.pedestal]", f"size_m = {_list(cell.pedestal.size)}",
+                  f"center_m = {_list(cell.pedestal.center)}"]
     if cell.T_R_OT is not None:
-        lines += ["", "[cell.tracker]", f"T_R_OT = {[list(r) for r in cell.T_R_OT]!r}"]
+        rows = ", ".join(_list(r) for r in cell.T_R_OT)
+        lines += ["", "[cell.tracker]", f"T_R_OT = [{rows}]"]
     for b in cell.keep_out:
-        lines += ["", "[[cell.keep_out]]", f"name = {_q(b.name)}", f"center_m = {list(b.center)!r}",
-                  f"size_m = {list(b.size)!r}", f"yaw_deg = {math.degrees(b.yaw)!r}"]
+        lines += ["", "[[cell.keep_out]]", f"name = {_q(b.name)}",
+                  f"center_m = {_list(b.center)}", f"size_m = {_list(b.size)}",
+                  f"yaw_deg = {math.degrees(b.yaw)!r}"]
     return "\n".join(lines) + "\n"
+
+
+def _list(values) -> str:
+    return "[" + ", ".join(repr(float(v)) for v in values) + "]"
 
 
 def _q(text: str) -> str:

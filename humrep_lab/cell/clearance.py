@@ -128,6 +128,19 @@ def segment_box(p0: Array, p1: Array, half: Array) -> float:
     """Signed distance (m) between the segment p0–p1 (in the box frame) and the box
     ``|x_a| <= half_a`` centred at the origin (module docstring)."""
     d = p1 - p0
+    # does the segment enter the box? (slab clipping, Liang-Barsky)
+    t_in, t_out = 0.0, 1.0
+    for a in range(3):
+        if d[a] == 0.0:
+            if abs(p0[a]) > half[a]:
+                t_in, t_out = 1.0, 0.0
+        else:
+            ta = (-half[a] - p0[a]) / d[a]
+            tb = (half[a] - p0[a]) / d[a]
+            t_in = max(t_in, min(ta, tb))
+            t_out = min(t_out, max(ta, tb))
+    if t_in <= t_out:
+        return _deepest(p0, d, half)
     ts = np.empty(8)
     n = 0
     ts[n] = 0.0
@@ -161,9 +174,14 @@ def segment_box(p0: Array, p1: Array, half: Array) -> float:
         if den > 0.0:
             t = min(max(-num / den, lo), hi)
             best = min(best, _box_sq(p0, d, t, half))
-    if best > 0.0:
-        return math.sqrt(best)
-    lo, hi = 0.0, 1.0                       # inside somewhere: the deepest point (convex)
+    return math.sqrt(best)
+
+
+@njit(cache=True)
+def _deepest(p0: Array, d: Array, half: Array) -> float:
+    """Most negative signed distance to the box along a segment that enters it (the signed
+    distance is convex along the segment: golden-section search)."""
+    lo, hi = 0.0, 1.0
     x1 = hi - _GOLDEN * (hi - lo)
     x2 = lo + _GOLDEN * (hi - lo)
     f1 = _box_signed(p0, d, x1, half)

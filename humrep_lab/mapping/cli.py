@@ -55,6 +55,18 @@ def _progress(label: str):
     return show
 
 
+def _cell_settings(args: argparse.Namespace, traj):
+    """Mapping settings with the cell of ``--cell`` (default cell without), and the
+    trial's specimen (activity's elbow angle, trial's humerus length)."""
+    from humrep_lab.cell.cell import load_cell
+    from humrep_lab.cell.specimen import specimen_for_trajectory
+    from humrep_lab.mapping.optimize import MappingSettings
+
+    if getattr(args, "cell", None):
+        return MappingSettings(cell=load_cell(args.cell)), specimen_for_trajectory(traj)
+    return MappingSettings(), specimen_for_trajectory(traj)
+
+
 def _map(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -70,15 +82,18 @@ def _map(args: argparse.Namespace) -> int:
     T_EE_H, labels = _toolframes(args, traj.humerus_length_or_default)
     warm = read_warm_start(args.warm_start) if args.warm_start else None
     notify_if_compiling()
+    settings, specimen = _cell_settings(args, traj)
     sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels, warm_start=warm,
-                           progress=_progress("mapping"))
+                           progress=_progress("mapping"), settings=settings,
+                           specimen=specimen)
     if args.pos_tol_mm or args.rot_tol_deg:
         shaved = apply_tolerance(sweep.chosen, traj.T_lab_humerus, pos_tol_mm=args.pos_tol_mm,
                                  rot_tol_deg=args.rot_tol_deg)
         results = list(sweep.results)
         results[sweep.best] = shaved
         sweep = SweepResult(results=tuple(results), labels=sweep.labels, best=sweep.best)
-    report = write_outputs(sweep, path, args.out, humerus_length=traj.humerus_length)
+    report = write_outputs(sweep, path, args.out, humerus_length=traj.humerus_length,
+                           specimen=specimen)
     r = sweep.chosen
     line = {k: report[k] for k in ("file", "frames")}
     line.update({
@@ -96,6 +111,10 @@ def _map(args: argparse.Namespace) -> int:
               f"{int(sweep.feasible.sum())}/{len(labels)} tool frames feasible")
         print("  peak speed / limit: " + ", ".join(
             f"J{j + 1} {u:.0%}" for j, u in enumerate(r.peak_utilisation)))
+        c = report["clearance"]
+        if c is not None and c["frame"] is not None:
+            print(f"  minimum clearance {c['min_m'] * 1000:.0f} mm (margin "
+                  f"{c['margin_m'] * 1000:.0f} mm): {c['pair']} at t = {c['time_s']:.3f} s")
         if not r.feasible and np.isfinite(r.min_slowdown):     # NaN: unreachable frames
             print(f"  smallest uniform slow-down that fits the speed limits: {r.min_slowdown:.2f}×")
         print(f"  wrote {', '.join(report['outputs'])} in {args.out}")
@@ -135,6 +154,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rot-tol-deg", type=_tolerance, default=0.0, metavar="DEG",
                    help="humerus orientation tolerance for the same")
     p.add_argument("--json", action="store_true", help="last stdout line: one JSON summary")
+    p.add_argument("--cell", metavar="CELL.toml",
+                   help="the robot cell (floor, pedestal, keep-out boxes, margin); default: "
+                        "floor-mounted robot, floor in base_link's plane, 50 mm margin")
     p.set_defaults(func=_map)
 
     lib = sub.add_parser("library", help="batch work over a folder of trials")

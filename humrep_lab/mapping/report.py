@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from humrep_lab import __version__
+from humrep_lab.cell.specimen import Specimen
 from humrep_lab.fileio import atomic_write
 from humrep_lab.mapping.optimize import JOINTS, MappingResult, settings_dict
 from humrep_lab.mapping.sweep import SweepResult
@@ -64,10 +65,26 @@ def result_summary(r: MappingResult) -> dict:
         "T_EE_H_xyzwpr_mm_deg": [round(float(v), 6) for v in to_xyzwpr(r.T_EE_H)],
         "evaluations": r.evaluations,
         "solve_seconds": round(r.seconds, 4),
+        "clearance": clearance_summary(r),
         "tolerance": None if r.tolerance_mm_deg is None else {
             "pos_mm": r.tolerance_mm_deg[0], "rot_deg": r.tolerance_mm_deg[1],
             "exact_peak_vel_utilisation": _per_joint(r.exact_peak_utilisation)},
     }
+
+
+def clearance_summary(r: MappingResult) -> dict | None:
+    """Minimum clearance of a mapping (m), the pair of shapes, the frame and time, the depth
+    when they overlap, the margin, and whether it clears; None when not checked."""
+    if r.scene is None:
+        return None
+    k = r.clearance_frame
+    return {"min_m": finite(r.min_clearance_m), "margin_m": r.scene.margin,
+            "pair": r.clearance_pair, "frame": k if k >= 0 else None,
+            "time_s": float(r.times[k]) if k >= 0 else None,
+            "depth_m": (finite(max(0.0, -r.min_clearance_m))
+                        if np.isfinite(r.min_clearance_m) else None),
+            "clear": bool(np.isfinite(r.min_clearance_m)
+                          and r.min_clearance_m >= r.scene.margin)}
 
 
 def read_warm_start(path: str | Path) -> tuple[np.ndarray, int]:
@@ -93,13 +110,14 @@ def read_warm_start(path: str | Path) -> tuple[np.ndarray, int]:
 
 def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Path,
                   *, humerus_length: float | None = None,
-                  write_joints_when_infeasible: bool = False) -> dict:
+                  write_joints_when_infeasible: bool = False, specimen: Specimen | None = None,
+                  name: str | None = None, extra: dict | None = None) -> dict:
     """Write the chosen mapping's files into ``out_dir``; return the report written.
 
     ``humerus_length`` (m, from the trial) is recorded for the later stages (the distal point
     used by the subsampling)."""
     out = Path(out_dir)
-    name = trial_name(trial_path)
+    name = name or trial_name(trial_path)
     r = sweep.chosen
     report = {
         "file": str(trial_path),
@@ -113,9 +131,13 @@ def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Pat
                    "cost": finite(x.cost, 4),
                    "max_vel_utilisation": finite(x.max_utilisation, 4),
                    "min_slowdown": finite(x.min_slowdown, 4),
+                   "min_clearance_m": finite(x.min_clearance_m, 4),
                    "reasons": list(x.reasons)}
                   for k, (lab, x) in enumerate(zip(sweep.labels, sweep.results, strict=True))],
         "feasible_toolframes": [k for k, x in enumerate(sweep.results) if x.feasible],
+        "cell": r.settings.cell.as_dict(),
+        "specimen": None if specimen is None else specimen.as_dict(),
+        **(extra or {}),
         "settings": settings_dict(r.settings),
         "joints_convention": "URDF, rad (FANUC J3 = q3 - q2)",
         "humrep_lab_version": __version__,
