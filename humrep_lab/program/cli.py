@@ -67,7 +67,7 @@ def _program(args: argparse.Namespace) -> int:
         if len(args.items) != 2:
             raise InputFormatError("expected one program", field="check",
                                    expected="humrep program check FILE.LS")
-        return _check(Path(args.items[1]))
+        return _check(Path(args.items[1]), getattr(args, "cell", None))
     if len(args.items) != 1:
         raise InputFormatError(f"{len(args.items)} inputs", field="MAPPING_DIR_OR_JOINTS",
                                expected="one mapping folder or joints file")
@@ -138,7 +138,31 @@ def _program(args: argparse.Namespace) -> int:
     return 0
 
 
-def _check(path: Path) -> int:
+def _specimen_beside(path: Path):
+    """(specimen, T_EE_H) from ``NAME.program.json`` beside a program, else (None, None)."""
+    meta = path.with_suffix(".program.json")
+    if not meta.exists():
+        return None, None
+    import numpy as np
+
+    from humrep_lab.cell.specimen import Specimen
+    from humrep_lab.motion.activities import parse_activity
+    from humrep_lab.motion.trajectory import DEFAULT_HUMERUS_LENGTH_M
+
+    try:
+        data = json.loads(meta.read_text())
+        T = np.asarray(data["T_EE_H"], dtype=float)
+        source = (data.get("mapping") or {}).get("file") or data.get("source") or ""
+        length = float(data.get("humerus_length_m") or DEFAULT_HUMERUS_LENGTH_M)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputFormatError(f"not a program report ({exc})", path=meta) from None
+    activity = parse_activity(Path(str(source)).name, strict=False)
+    return Specimen.for_activity(activity, length), T
+
+
+def _check(path: Path, cell_path: str | None = None) -> int:
+    from humrep_lab.cell.cell import default_cell, load_cell
+    from instruments.fanuc.clearance import check_clearance
     from instruments.fanuc.ls import load_ls, validate
 
     program = load_ls(path)
@@ -150,12 +174,19 @@ def _check(path: Path) -> int:
         from humrep_lab.program.predict import falling_behind
 
         behind, predicted = falling_behind(program, init)
-    print(json.dumps({"file": str(path), "valid": report.ok,
+    cell = load_cell(cell_path) if cell_path else default_cell()
+    specimen, T_EE_H = _specimen_beside(path)
+    found, clearance = check_clearance(program, init=init, cell=cell, specimen=specimen,
+                                       T_EE_H=T_EE_H)
+    problems = (*report.problems, *found)
+    errors = [str(p) for p in problems if p.severity == "error"]
+    print(json.dumps({"file": str(path), "valid": not errors,
                       "init": str(init_path) if init is not None else None,
-                      "errors": [str(p) for p in report.errors],
-                      "warnings": [str(p) for p in report.warnings] + behind,
-                      "predicted": predicted}))
-    return 0 if report.ok else 1
+                      "errors": errors,
+                      "warnings": [str(p) for p in problems if p.severity == "warning"]
+                      + behind,
+                      "predicted": predicted, "clearance": clearance}))
+    return 0 if not errors else 1
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -282,6 +313,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--iterations", type=int, default=3, metavar="N",
                    help="refinements at most with --plant (default 3)")
     r.add_argument("--json", action="store_true", help="one JSON line")
+    p.add_argument("--cell", metavar="CELL.toml", default=None,
+                   help="program check: the robot cell for the clearance checks (default: "
+                        "floor-mounted robot, floor in base_link's plane, 50 mm margin)")
     p.set_defaults(func=_program)
 
     s = sub.add_parser("simulate", help="predict the execution of a .LS program")
