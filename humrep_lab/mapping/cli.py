@@ -92,8 +92,11 @@ def _map(args: argparse.Namespace) -> int:
         results = list(sweep.results)
         results[sweep.best] = shaved
         sweep = SweepResult(results=tuple(results), labels=sweep.labels, best=sweep.best)
+    from humrep_lab.motion.glitches import detect_glitches
+
+    glitches = detect_glitches(traj)
     report = write_outputs(sweep, path, args.out, humerus_length=traj.humerus_length,
-                           specimen=specimen)
+                           specimen=specimen, extra={"glitches": glitches.as_dict()})
     r = sweep.chosen
     line = {k: report[k] for k in ("file", "frames")}
     line.update({
@@ -111,6 +114,8 @@ def _map(args: argparse.Namespace) -> int:
               f"{int(sweep.feasible.sum())}/{len(labels)} tool frames feasible")
         print("  peak speed / limit: " + ", ".join(
             f"J{j + 1} {u:.0%}" for j, u in enumerate(r.peak_utilisation)))
+        for msg in glitches.describe():
+            print(f"  data: {msg} (humrep motion convert --despike repairs glitches)")
         c = report["clearance"]
         if c is not None and c["frame"] is not None:
             print(f"  minimum clearance {c['min_m'] * 1000:.0f} mm (margin "

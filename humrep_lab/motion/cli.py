@@ -86,6 +86,11 @@ def summarize(traj: Trajectory) -> dict[str, Any]:
     else:
         note = "speeds not computed: fewer than 3 frames"
     rate = traj.rate
+    glitches = None
+    if finite.all() and len(traj) >= 3:
+        from humrep_lab.motion.glitches import detect_glitches
+
+        glitches = detect_glitches(traj).as_dict()
     return {
         "file": traj.source or None,
         "frames": len(traj),
@@ -103,6 +108,7 @@ def summarize(traj: Trajectory) -> dict[str, Any]:
         "speed_m_s": speed,
         "angular_speed_deg_s": angular,
         "events": {k: list(v) for k, v in traj.events.items()},
+        "glitches": glitches,
         "note": note,
     }
 
@@ -134,6 +140,10 @@ def _info(args: argparse.Namespace) -> int:
     if info["events"]:
         lines.append("events        " + ", ".join(
             f"{k} ({len(v)})" for k, v in sorted(info["events"].items())))
+    if info["glitches"] is not None:
+        msgs = info["glitches"]["messages"]
+        lines.append("glitches      " + ("none" if not msgs else msgs[0]))
+        lines += [f"              {m}" for m in msgs[1:]]
     if info["note"]:
         lines.append(f"note          {info['note']}")
     print("\n".join(lines))
@@ -153,7 +163,8 @@ def _convert(args: argparse.Namespace) -> int:
     settings = ConvertSettings(start_s=args.start, end_s=args.end, activity=args.activity,
                                rate_hz=args.rate, smooth=args.smooth,
                                augment=0 if args.augment is None else args.augment,
-                               remove_progression=args.remove_progression)
+                               remove_progression=args.remove_progression,
+                               despike=args.despike, slow_down=args.slow_down)
     traj = _read(args.file, args.side)
     provenance: dict[str, Any]
     traj, provenance = prepare(traj, settings)
@@ -178,6 +189,7 @@ def _plot(args: argparse.Namespace) -> int:
 _seconds = number(float, what="a finite time in s")
 _positive = number(float, minimum=0, inclusive=False, what="a rate > 0 Hz")
 _frames = number(int, minimum=0, what="a number of frames >= 0")
+_factor = number(float, minimum=1, what="a slow-down factor >= 1")
 
 
 def _activity_arg(text: str) -> str:
@@ -215,6 +227,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--activity", type=_activity_arg, metavar="A",
                    help="activity (JJ, JL, JO, IR, GENERIC or a name like JO_free)")
     c.add_argument("--rate", type=_positive, metavar="HZ", help="resample to HZ")
+    c.add_argument("--despike", action="store_true",
+                   help="repair non-physiological single-frame glitches (SO(3) interpolation "
+                        "across them; the frames are recorded in the provenance)")
+    c.add_argument("--slow-down", type=_factor, default=1.0, metavar="F",
+                   help="stretch time by F before smoothing (speeds x 1/F, accelerations and "
+                        "inertial loads x 1/F^2)")
     c.add_argument("--smooth", action="store_true", help="Gaussian smoothing (15/10/7)")
     c.add_argument("--remove-progression", action="store_true",
                    help="subtract the body's mean horizontal velocity (overground running: "

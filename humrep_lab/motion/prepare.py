@@ -1,5 +1,6 @@
 """The conversion pipeline of ``humrep motion convert`` (also used by the demo and the
-benchmarks): window → remove progression → resample → smooth → augment, with a provenance
+benchmarks): window → despike → remove progression → slow down → resample → smooth →
+augment, with a provenance
 record of what was done (JSON-able, stored in the output's metadata)."""
 
 from __future__ import annotations
@@ -7,6 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict
 from typing import Any
+
+import numpy as np
 
 from humrep_lab import __version__
 from humrep_lab.errors import InputFormatError
@@ -19,6 +22,7 @@ from humrep_lab.motion.activities import (
     window_frames,
 )
 from humrep_lab.motion.augmentation import augment
+from humrep_lab.motion.glitches import despike
 from humrep_lab.motion.kinematics import resample
 from humrep_lab.motion.progression import remove_progression
 from humrep_lab.motion.settings import AUTO, ConvertSettings
@@ -49,10 +53,36 @@ def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, di
             ops.append({"op": "activity_window", "activity": act.value,
                         "margin_frames": act_settings.margin_frames, "frames": len(traj)})
 
+    if settings.despike:
+        traj, record = despike(traj)
+        ops.append({**record, "frames": len(traj)})
+
     if settings.remove_progression:
         traj, v = remove_progression(traj)
         ops.append({"op": "remove_progression", "velocity_m_s": [round(float(c), 6) for c in v],
                     "note": "constant horizontal velocity removed: accelerations unchanged"})
+
+    slow = settings.slow_down
+    if not (math.isfinite(slow) and slow >= 1.0):
+        raise InputFormatError(f"{slow!r}", field="--slow-down", expected="a factor >= 1")
+    if slow != 1.0:
+        t0 = traj.times[0]
+        traj = traj.replace(times=t0 + slow * (traj.times - t0),
+                            events={k: tuple(t0 + slow * (np.asarray(v) - t0))
+                                    for k, v in traj.events.items()})
+        ops.append({"op": "slow_down", "factor": slow,
+                    "note": f"time x {slow:g}: speeds x 1/{slow:g}, accelerations and "
+                            f"inertial loads x 1/{slow:g}^2"})
+    n_aug_early = act_settings.augment_frames if settings.augment == AUTO else settings.augment
+    smooth_first = settings.smooth and slow != 1.0 and settings.rate_hz is not None
+    if smooth_first:
+        a = act_settings
+        pad = "odd" if n_aug_early > 0 else a.pad_mode
+        traj = smooth_gaussian(traj, a.gauss_window, a.pad_length, a.pad_removal, pad)
+        ops.append({"op": "smooth", "method": "gaussian", "window": a.gauss_window,
+                    "sigma": a.gauss_window / 5, "pad_length": a.pad_length,
+                    "pad_removal": a.pad_removal, "pad_mode": pad,
+                    "note": "before resampling: in the recorded sampling", "frames": len(traj)})
 
     if settings.rate_hz is not None:
         rate = settings.rate_hz
@@ -71,7 +101,7 @@ def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, di
             f"activity {act.value} has no default ramp length", field="--augment",
             expected="an explicit number of frames (e.g. --augment 30)")
 
-    if settings.smooth:
+    if settings.smooth and not smooth_first:
         # before a ramp the ends must keep their velocity: odd-reflection padding
         pad_mode = "odd" if n_aug > 0 else act_settings.pad_mode
         traj = smooth_gaussian(traj, act_settings.gauss_window, act_settings.pad_length,

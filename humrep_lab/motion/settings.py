@@ -21,12 +21,15 @@ PROVENANCE_KEY = "humrep_provenance"
 
 @dataclass(frozen=True)
 class ConvertSettings:
-    """What ``humrep motion convert`` does, in order: window → remove progression → resample →
-    smooth → augment (:func:`humrep_lab.motion.prepare.prepare`).
+    """What ``humrep motion convert`` does, in order: window → despike → remove progression →
+    slow down → resample → smooth → augment (:func:`humrep_lab.motion.prepare.prepare`; with a
+    slow-down and a resampling, smoothing runs before the resampling, in the recorded sampling).
 
     ``start_s``/``end_s`` (s, trajectory clock) override the activity's event window;
     ``activity`` overrides the one in the trajectory's metadata; ``rate_hz`` resamples
-    (``None``: keep); ``augment`` is ramp frames per side (0: none, ``AUTO``: the activity's).
+    (``None``: keep); ``augment`` is ramp frames per side (0: none, ``AUTO``: the activity's);
+    ``despike`` repairs glitches (:mod:`humrep_lab.motion.glitches`); ``slow_down`` F >= 1
+    stretches time by F (speeds scale by 1/F, accelerations and inertial loads by 1/F²).
     """
 
     start_s: float | None = None
@@ -36,3 +39,5 @@ class ConvertSettings:
     smooth: bool = False
     augment: int = 0
     remove_progression: bool = False
+    despike: bool = False
+    slow_down: float = 1.0     # F >= 1: time stretched by F (accelerations scale by 1/F^2)
