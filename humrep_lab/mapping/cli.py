@@ -15,6 +15,11 @@ if TYPE_CHECKING:
     import numpy as np
 
 _tolerance = number(float, minimum=0, what="a tolerance >= 0")
+_factor = number(float, minimum=1, what="a slow-down factor >= 1 or 'auto'")
+
+
+def _slow_down(text: str) -> float | str:
+    return "auto" if text.strip().lower() == "auto" else _factor(text)
 
 
 def _toolframes(args: argparse.Namespace, humerus_length: float
@@ -83,9 +88,20 @@ def _map(args: argparse.Namespace) -> int:
     warm = read_warm_start(args.warm_start) if args.warm_start else None
     notify_if_compiling()
     settings, specimen = _cell_settings(args, traj)
-    sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels, warm_start=warm,
-                           progress=_progress("mapping"), settings=settings,
-                           specimen=specimen)
+    kwargs = {"warm_start": warm, "progress": _progress("mapping"), "settings": settings,
+              "specimen": specimen}
+    slow = None
+    if args.slow_down is None:
+        sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels, **kwargs)
+    else:
+        from humrep_lab.mapping.sweep import map_slowed
+
+        factor, sweep = map_slowed(traj.times, traj.T_lab_humerus, T_EE_H, labels,
+                                   args.slow_down, **kwargs)
+        slow = {"requested": args.slow_down, "factor": factor,
+                "note": "time stretched by the factor: joint speeds scale by 1/F, humerus "
+                        "accelerations and inertial (interface) loads by 1/F^2"}
+        traj = traj.replace(times=sweep.chosen.times)
     if args.pos_tol_mm or args.rot_tol_deg:
         shaved = apply_tolerance(sweep.chosen, traj.T_lab_humerus, pos_tol_mm=args.pos_tol_mm,
                                  rot_tol_deg=args.rot_tol_deg)
@@ -96,7 +112,8 @@ def _map(args: argparse.Namespace) -> int:
 
     glitches = detect_glitches(traj)
     report = write_outputs(sweep, path, args.out, humerus_length=traj.humerus_length,
-                           specimen=specimen, extra={"glitches": glitches.as_dict()})
+                           specimen=specimen,
+                           extra={"glitches": glitches.as_dict(), "slow_down": slow})
     r = sweep.chosen
     line = {k: report[k] for k in ("file", "frames")}
     line.update({
@@ -114,6 +131,10 @@ def _map(args: argparse.Namespace) -> int:
               f"{int(sweep.feasible.sum())}/{len(labels)} tool frames feasible")
         print("  peak speed / limit: " + ", ".join(
             f"J{j + 1} {u:.0%}" for j, u in enumerate(r.peak_utilisation)))
+        if slow is not None:
+            F = slow["factor"]
+            print(f"  slowed down {F:.3f}x: accelerations and inertial loads x {1 / F ** 2:.3f}"
+                  if F == F else "  no slow-down makes this trial feasible (not speed-limited)")
         for msg in glitches.describe():
             print(f"  data: {msg} (humrep motion convert --despike repairs glitches)")
         c = report["clearance"]
@@ -159,6 +180,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rot-tol-deg", type=_tolerance, default=0.0, metavar="DEG",
                    help="humerus orientation tolerance for the same")
     p.add_argument("--json", action="store_true", help="last stdout line: one JSON summary")
+    p.add_argument("--slow-down", type=_slow_down, default=None, metavar="F|auto",
+                   help="stretch time by F, or 'auto': the smallest factor over the whole "
+                        "tool-frame sweep (accelerations and loads scale by 1/F^2)")
     p.add_argument("--cell", metavar="CELL.toml",
                    help="the robot cell (floor, pedestal, keep-out boxes, margin); default: "
                         "floor-mounted robot, floor in base_link's plane, 50 mm margin")

@@ -78,3 +78,41 @@ def map_toolframes(times: Array, T_MC_H: Array, T_EE_H: Array, labels: tuple[str
             progress(k + 1, len(T_EE_H))
     res = tuple(results)
     return SweepResult(results=res, labels=tuple(labels), best=choose(res))
+
+
+def speed_only(r: MappingResult) -> bool:
+    """True when every reason a mapping fails is a joint speed (a slow-down can fix it)."""
+    return bool(r.reasons) and all(" speed " in x and "undefined" not in x for x in r.reasons)
+
+
+def smallest_slowdown(sweep: SweepResult) -> float:
+    """The smallest uniform slow-down over the whole tool-frame sweep: 1 when some tool frame
+    is feasible, else the least ``min_slowdown`` of the tool frames that fail on speed alone
+    (NaN if none does)."""
+    if sweep.feasible.any():
+        return 1.0
+    f = [r.min_slowdown for r in sweep.results if speed_only(r) and np.isfinite(r.min_slowdown)]
+    return float(min(f)) if f else float("nan")
+
+
+def map_slowed(times: Array, T_MC_H: Array, T_EE_H: Array, labels: tuple[str, ...],
+               factor: float | str, *, step: float = 1.03, max_factor: float = 10.0,
+               **kwargs) -> tuple[float, SweepResult]:
+    """Map the trial slowed down by ``factor`` (time × F; speeds × 1/F, accelerations and
+    inertial loads × 1/F²), or with ``"auto"`` by the smallest factor over the sweep: the
+    sweep at full speed gives :func:`smallest_slowdown`; the trial is re-mapped at that factor
+    (a new placement may need a little more: the factor grows by ``step`` until some tool frame
+    is feasible, up to ``max_factor``). Returns (factor, sweep of the slowed trial)."""
+    t0 = times[0]
+    if factor != "auto":
+        F = float(factor)
+        return F, map_toolframes(t0 + F * (times - t0), T_MC_H, T_EE_H, labels, **kwargs)
+    sweep = map_toolframes(times, T_MC_H, T_EE_H, labels, **kwargs)
+    F = smallest_slowdown(sweep)
+    if F == 1.0 or not np.isfinite(F):
+        return (1.0 if F == 1.0 else float("nan")), sweep
+    while True:
+        slowed = map_toolframes(t0 + F * (times - t0), T_MC_H, T_EE_H, labels, **kwargs)
+        if slowed.feasible.any() or F * step > max_factor:
+            return F, slowed
+        F *= step
