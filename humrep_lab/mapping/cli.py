@@ -151,11 +151,14 @@ def _map(args: argparse.Namespace) -> int:
 
 def _library(args: argparse.Namespace) -> int:
     from humrep_lab.kernels import notify_if_compiling
-    from humrep_lab.mapping.library import map_library
+    from humrep_lab.mapping.library import Preparation, map_library
 
     notify_if_compiling()
+    prep = Preparation(window=args.window, start_s=args.start, end_s=args.end,
+                       despike=args.despike, remove_progression=args.remove_progression,
+                       rate_hz=args.rate)
     report = map_library(Path(args.trials), Path(args.out), n_toolframes=args.toolframes,
-                         jobs=args.jobs, side=args.side)
+                         jobs=args.jobs, side=args.side, prep=prep, cell_path=args.cell)
     s = report["summary"]
     print(json.dumps(s))
     # 0: every trial mapped and feasible with some tool frame; 1: otherwise (reports written)
@@ -197,6 +200,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     lm.add_argument("--jobs", type=int, default=0, metavar="N",
                     help="worker processes (default: all cores)")
     lm.add_argument("--side", choices=("right", "left"), default=None)
+    lm.add_argument("--window", action="store_true",
+                    help="map each trial's activity window (as motion convert does)")
+    lm.add_argument("--start", type=float, default=None, metavar="S", help="window start (s)")
+    lm.add_argument("--end", type=float, default=None, metavar="S", help="window end (s)")
+    lm.add_argument("--despike", action="store_true", help="repair glitches first")
+    lm.add_argument("--remove-progression", action="store_true",
+                    help="remove the forward progression (overground running)")
+    lm.add_argument("--rate", type=float, default=None, metavar="HZ", help="resample to HZ")
+    lm.add_argument("--cell", metavar="CELL.toml", default=None, help="the robot cell")
     lm.set_defaults(func=_library)
 
 

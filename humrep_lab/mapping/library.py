@@ -14,6 +14,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -43,24 +44,81 @@ def find_trials(folder: Path) -> list[Path]:
     return out
 
 
-def _map_one(path: str, out_dir: str, n_toolframes: int, side: str | None) -> dict:
+@dataclass(frozen=True)
+class Preparation:
+    """What is done to each trial before mapping (the ``motion convert`` steps): the activity
+    window (``window``) or an explicit ``start_s``/``end_s``, glitch repair, progression
+    removal, resampling. Nothing by default."""
+
+    window: bool = False
+    start_s: float | None = None
+    end_s: float | None = None
+    despike: bool = False
+    remove_progression: bool = False
+    rate_hz: float | None = None
+
+    @property
+    def active(self) -> bool:
+        return self != Preparation()
+
+
+def unique_names(paths: list[Path], root: Path) -> dict[Path, str]:
+    """Output names per trial: the trial name, with the format (``14_14_amc``) when two
+    trials share it, and the sub-folders below ``root`` too if that is not enough."""
+    base = {p: trial_name(p) for p in paths}
+    count: dict[str, int] = {}
+    for n in base.values():
+        count[n] = count.get(n, 0) + 1
+    names = {p: (n if count[n] == 1 else f"{n}_{p.name[len(n):].lstrip('.').replace('.', '_')}")
+             for p, n in base.items()}
+    seen: dict[str, int] = {}
+    for n in names.values():
+        seen[n] = seen.get(n, 0) + 1
+    for p, n in names.items():
+        if seen[n] > 1:
+            rel = p.parent.relative_to(root).parts if p.is_relative_to(root) else p.parent.parts
+            names[p] = "_".join((*rel, n)) if rel else n
+    return names
+
+
+def _map_one(path: str, out_dir: str, n_toolframes: int, side: str | None,
+             name: str | None = None, prep: Preparation | None = None,
+             cell_path: str | None = None) -> dict:
     """Worker: map one trial against the tool frames; never raises for bad input."""
+    from humrep_lab.cell.cell import load_cell
+    from humrep_lab.cell.specimen import specimen_for_trajectory
     from humrep_lab.mapping.report import write_outputs
     from humrep_lab.mapping.sweep import check_trial, map_toolframes
     from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
     from humrep_lab.motion.io import read_trajectory
 
     p = Path(path)
+    prep = prep or Preparation()
     try:
         traj = read_trajectory(p, side=side)  # type: ignore[arg-type]
+        provenance = None
+        if prep.active:
+            from humrep_lab.motion.prepare import ConvertSettings, prepare
+
+            start = prep.start_s
+            if start is None and prep.end_s is None and not prep.window:
+                start = float(traj.times[0])          # no window: the whole trial
+            traj, provenance = prepare(traj, ConvertSettings(
+                start_s=start, end_s=prep.end_s, rate_hz=prep.rate_hz, despike=prep.despike,
+                remove_progression=prep.remove_progression))
         check_trial(traj, p)
         vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default,
                                         n_rotations=n_toolframes // 3))
-        sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels)
-        report = write_outputs(sweep, p, out_dir, humerus_length=traj.humerus_length)
+        settings = MappingSettings(cell=load_cell(cell_path)) if cell_path else None
+        specimen = specimen_for_trajectory(traj)
+        sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels,
+                               settings=settings, specimen=specimen)
+        report = write_outputs(sweep, p, out_dir, humerus_length=traj.humerus_length,
+                               specimen=specimen, name=name,
+                               extra={"preparation": provenance})
     except HumrepError as exc:
         return {"file": path, "error": str(exc)}
-    return {"file": path, "name": trial_name(p), "labels": list(vt.labels),
+    return {"file": path, "name": name or trial_name(p), "labels": list(vt.labels),
             "utilisation": [x.max_utilisation if x.feasible else None for x in sweep.results],
             "feasible": [bool(x.feasible) for x in sweep.results],
             "best": report["toolframe_index"], "best_utilisation": report["max_vel_utilisation"],
@@ -95,9 +153,18 @@ def recommend(feasible: np.ndarray, exact_up_to: int = 3) -> tuple[list[int], in
     return chosen, int(covered.sum())
 
 
+def _eta(seconds: float) -> str:
+    m, s = divmod(round(seconds), 60)
+    return f"{m}:{s:02d}"
+
+
 def map_library(trials_dir: Path, out_dir: Path, *, n_toolframes: int = 36, jobs: int = 0,
-                side: str | None = None) -> dict:
-    """Map every trial in ``trials_dir``; write per-trial outputs and the library report."""
+                side: str | None = None, prep: Preparation | None = None,
+                cell_path: str | None = None) -> dict:
+    """Map every trial in ``trials_dir``; write per-trial outputs and the library report.
+
+    Output names are unique (:func:`unique_names`); ``prep`` prepares every trial as
+    ``motion convert`` would; ``cell_path`` is a cell TOML (default cell without)."""
     if n_toolframes <= 0 or n_toolframes % 3:
         raise InputFormatError(f"{n_toolframes}", field="--toolframes",
                                expected="a positive multiple of 3")
@@ -106,17 +173,21 @@ def map_library(trials_dir: Path, out_dir: Path, *, n_toolframes: int = 36, jobs
         raise InputFormatError("no trial files found", path=trials_dir,
                                expected=f"files ending in {', '.join(TRIAL_SUFFIXES)}")
     jobs = jobs or os.cpu_count() or 1
+    names = unique_names(trials, trials_dir)
     t0 = time.perf_counter()
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = [pool.submit(_map_one, str(p), str(out_dir), n_toolframes, side)
-                   for p in trials]
+        futures = [pool.submit(_map_one, str(p), str(out_dir), n_toolframes, side, names[p],
+                               prep, cell_path) for p in trials]
         for k, fut in enumerate(as_completed(futures), start=1):
             row = fut.result()
             rows.append(row)
             what = (f"error: {row['error']}" if "error" in row else
                     f"{sum(row['feasible'])}/{len(row['feasible'])} tool frames feasible")
-            print(f"[{k}/{len(trials)}] {Path(row['file']).name}: {what}", file=sys.stderr,
+            elapsed = time.perf_counter() - t0
+            eta = elapsed / k * (len(trials) - k)
+            print(f"[{k}/{len(trials)} {100 * k / len(trials):3.0f}%, {_eta(elapsed)} elapsed, "
+                  f"ETA {_eta(eta)}] {Path(row['file']).name}: {what}", file=sys.stderr,
                   flush=True)
     wall = time.perf_counter() - t0
     rows.sort(key=lambda r: r["file"])
@@ -145,6 +216,8 @@ def map_library(trials_dir: Path, out_dir: Path, *, n_toolframes: int = 36, jobs
                       if "feasible" in r else {})
                    for r in rows],
         "settings": settings_dict(MappingSettings()),
+        "preparation": asdict(prep or Preparation()),
+        "output_names": {str(p): names[p] for p in trials},
         "humrep_lab_version": __version__,
     }
     with atomic_write(out_dir / "library.json") as f:
