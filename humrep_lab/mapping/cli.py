@@ -115,6 +115,12 @@ def _map(args: argparse.Namespace) -> int:
                            specimen=specimen,
                            extra={"glitches": glitches.as_dict(), "slow_down": slow})
     r = sweep.chosen
+    if args.plot and r.scene is not None and np.isfinite(r.q).all():
+        from humrep_lab.cell.plot import plot_frame
+
+        k = max(r.clearance_frame, 0)
+        plot_frame(r.scene, r.q[k], args.plot,
+                   title=f"{path.name}: frame {k} (t = {r.times[k]:.3f} s), {labels[sweep.best]}")
     line = {k: report[k] for k in ("file", "frames")}
     line.update({
         "seconds": round(sum(x.seconds for x in sweep.results), 4),
@@ -186,6 +192,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--slow-down", type=_slow_down, default=None, metavar="F|auto",
                    help="stretch time by F, or 'auto': the smallest factor over the whole "
                         "tool-frame sweep (accelerations and loads scale by 1/F^2)")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="picture of robot, specimen and cell at the chosen mapping's frame of "
+                        "minimum clearance (.png/.pdf/.svg)")
     p.add_argument("--cell", metavar="CELL.toml",
                    help="the robot cell (floor, pedestal, keep-out boxes, margin); default: "
                         "floor-mounted robot, floor in base_link's plane, 50 mm margin")
