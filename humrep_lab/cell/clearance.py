@@ -261,7 +261,7 @@ def _check_value(kind: int, a: int, b: int, ends: Array, cap_r: Array, planes: A
         n0, n1, n2, dd = planes[b, 0], planes[b, 1], planes[b, 2], planes[b, 3]
         v = min(n0 * ends[a, 0, 0] + n1 * ends[a, 0, 1] + n2 * ends[a, 0, 2],
                 n0 * ends[a, 1, 0] + n1 * ends[a, 1, 1] + n2 * ends[a, 1, 2]) - dd
-        return v - cap_r[a]
+        return v - cap_r[a, 0]
     if kind == 1:
         pb0 = np.empty(3)
         pb1 = np.empty(3)
@@ -271,13 +271,13 @@ def _check_value(kind: int, a: int, b: int, ends: Array, cap_r: Array, planes: A
             for m in range(3):
                 pb0[r] += boxes[b, 4 * r + m] * ends[a, 0, m]
                 pb1[r] += boxes[b, 4 * r + m] * ends[a, 1, m]
-        return segment_box(pb0, pb1, boxes[b, 12:15]) - cap_r[a]
+        return segment_box(pb0, pb1, boxes[b, 12:15]) - cap_r[a, 0]
     e = ends
     return (_segments(e[a, 0, 0], e[a, 0, 1], e[a, 0, 2], e[a, 1, 0] - e[a, 0, 0],
                       e[a, 1, 1] - e[a, 0, 1], e[a, 1, 2] - e[a, 0, 2],
                       e[b, 0, 0], e[b, 0, 1], e[b, 0, 2], e[b, 1, 0] - e[b, 0, 0],
                       e[b, 1, 1] - e[b, 0, 1], e[b, 1, 2] - e[b, 0, 2])
-            - cap_r[a] - cap_r[b])
+            - cap_r[a, 0] - cap_r[b, 0])
 
 
 @njit(cache=True)
@@ -287,7 +287,8 @@ def frame_clearance(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: 
     """Smallest check value below ``bound`` at joints q (6,) and its check index, or
     ``(bound, -1)`` if no check is below it (capsule pairs whose midpoint bound cannot go
     below are skipped, so the result is exact for the minimum only). ``cap_p`` (C, 2, 3)
-    segment ends in body frames; ``planes`` (P, 4) unit normal and offset (n·x − d);
+    segment ends in body frames; ``cap_r`` (C, 2) radius and reach (half length + radius,
+    for the bound); ``planes`` (P, 4) unit normal and offset (n·x − d);
     ``boxes`` (B, 15): the inverse box pose rows (12) and half sizes (3); ``checks`` (K, 3):
     kind, capsule, other. ``frames`` (8, 4, 4) and ``ends`` (C, 2, 3) are scratch."""
     _place_ends(q, chain, cap_body, cap_p, frames, ends)
@@ -296,16 +297,15 @@ def frame_clearance(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: 
     for k in range(checks.shape[0]):
         kind, a, b = checks[k, 0], checks[k, 1], checks[k, 2]
         if kind == 2:
-            lb = 0.0
-            ha = 0.0
-            hb = 0.0
+            # midpoint bound: |m_a − m_b| − reach_a − reach_b (reach: half length + radius)
+            reach = best + cap_r[a, 1] + cap_r[b, 1]
+            if reach <= 0.0:
+                continue
+            mm = 0.0
             for r in range(3):
                 m = 0.5 * (ends[a, 0, r] + ends[a, 1, r] - ends[b, 0, r] - ends[b, 1, r])
-                lb += m * m
-                ha += (ends[a, 1, r] - ends[a, 0, r]) ** 2
-                hb += (ends[b, 1, r] - ends[b, 0, r]) ** 2
-            lb = math.sqrt(lb) - 0.5 * (math.sqrt(ha) + math.sqrt(hb)) - cap_r[a] - cap_r[b]
-            if lb >= best:
+                mm += m * m
+            if mm >= reach * reach:
                 continue
         v = _check_value(kind, a, b, ends, cap_r, planes, boxes)
         if v < best:
@@ -383,6 +383,7 @@ class Scene:
     cap_body: NDArray[np.int64]       # (C,) body index (cell.links.BODY_NAMES)
     cap_p: Array                      # (C, 2, 3) segment ends in the body frame, m
     cap_r: Array                      # (C,) m
+    cap_reach: Array                  # (C,) m, half the segment length + the radius
     planes: Array                     # (P, 4) n, d in base_link
     plane_names: tuple[str, ...]
     boxes: Array                      # (B, 15) inverse pose rows + half sizes
@@ -407,10 +408,12 @@ class Scene:
 
     @property
     def arrays(self) -> tuple:
-        """Arguments of :func:`frame_clearance` after q: chain, cap_body, cap_p, cap_r,
+        """Arguments of :func:`frame_clearance` after q: chain, cap_body, cap_p, (radius,
+        reach) (C, 2),
         planes, boxes, checks."""
-        return (self.chain, self.cap_body, self.cap_p, self.cap_r, self.planes, self.boxes,
-                self.checks)
+        return (self.chain, self.cap_body, self.cap_p,
+                np.ascontiguousarray(np.column_stack([self.cap_r, self.cap_reach])),
+                self.planes, self.boxes, self.checks)
 
 
 def build_scene(cell: Cell | None = None, specimen: Specimen | None = None,
@@ -447,9 +450,11 @@ def build_scene(cell: Cell | None = None, specimen: Specimen | None = None,
     spec = np.flatnonzero(body_arr == TOOL0)
     for bb in SPECIMEN_VS:
         checks += [(CAPSULE, a, b) for a in spec for b in np.flatnonzero(body_arr == bb)]
-    return Scene(capsule_names=tuple(names), cap_body=body_arr,
-                 cap_p=np.ascontiguousarray(np.asarray(ends, dtype=float).reshape(-1, 2, 3)),
-                 cap_r=np.asarray(radius, dtype=float), planes=planes, plane_names=("floor",),
+    cap_p = np.ascontiguousarray(np.asarray(ends, dtype=float).reshape(-1, 2, 3))
+    cap_r = np.asarray(radius, dtype=float)
+    return Scene(capsule_names=tuple(names), cap_body=body_arr, cap_p=cap_p, cap_r=cap_r,
+                 cap_reach=0.5 * np.linalg.norm(cap_p[:, 1] - cap_p[:, 0], axis=1) + cap_r,
+                 planes=planes, plane_names=("floor",),
                  boxes=np.asarray(boxes, dtype=float).reshape(-1, 15),
                  box_names=tuple(b.name for b in cell.obstacles),
                  checks=np.asarray(checks, dtype=np.int64).reshape(-1, 3), margin=cell.margin,

@@ -310,7 +310,8 @@ def _no_scene(model: RobotModel) -> tuple:
     from humrep_lab.cell.clearance import chain_constants
 
     return (chain_constants(model), np.zeros(0, dtype=np.int64), np.zeros((0, 2, 3)),
-            np.zeros(0), np.zeros((0, 4)), np.zeros((0, 15)), np.zeros((0, 3), dtype=np.int64))
+            np.zeros((0, 2)), np.zeros((0, 4)), np.zeros((0, 15)),
+            np.zeros((0, 3), dtype=np.int64))
 
 
 class _Buffers:
