@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from humrep_lab.geometry import exp_so3, log_so3, make_pose, rot_z
-from humrep_lab.motion.prepare import ConvertSettings, prepare
 from humrep_lab.motion.glitches import GlitchSettings, despike, detect_glitches
+from humrep_lab.motion.prepare import ConvertSettings, prepare
 from humrep_lab.motion.trajectory import Trajectory
 
 
