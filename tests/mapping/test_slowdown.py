@@ -9,9 +9,9 @@ import pytest
 
 from humrep_lab.cli import main
 from humrep_lab.mapping.sweep import map_slowed, map_toolframes, smallest_slowdown
-from humrep_lab.motion.cli import ConvertSettings, prepare
 from humrep_lab.motion.io import write_trajectory
 from humrep_lab.motion.kinematics import kinematics
+from humrep_lab.motion.prepare import ConvertSettings, prepare
 from humrep_lab.motion.trajectory import Trajectory
 
 from .conftest import VIGOROUS_AMP_DEG, VIGOROUS_FREQ_HZ, joint_path, synthetic
