@@ -18,6 +18,7 @@ KERNELS: tuple[tuple[str, str], ...] = (
     ("humrep_lab.mapping.paths", "unwrap_path"),
     ("humrep_lab.mapping.evaluate", "_evaluate_kernel"),
     ("humrep_lab.mapping.optimize", "_fill_constraints"),
+    ("humrep_lab.cell.clearance", "_trajectory_kernel"),
 )
 """(module, function) of the compiled entry points every mapping calls."""
 
