@@ -173,6 +173,9 @@ def map_library(trials_dir: Path, out_dir: Path, *, n_toolframes: int = 36, jobs
         raise InputFormatError("no trial files found", path=trials_dir,
                                expected=f"files ending in {', '.join(TRIAL_SUFFIXES)}")
     jobs = jobs or os.cpu_count() or 1
+    from humrep_lab.cell.cell import load_cell
+
+    settings = MappingSettings(cell=load_cell(cell_path)) if cell_path else MappingSettings()
     names = unique_names(trials, trials_dir)
     t0 = time.perf_counter()
     rows: list[dict] = []
@@ -215,7 +218,7 @@ def map_library(trials_dir: Path, out_dir: Path, *, n_toolframes: int = 36, jobs
                    | ({"feasible_toolframes": [k for k, f in enumerate(r["feasible"]) if f]}
                       if "feasible" in r else {})
                    for r in rows],
-        "settings": settings_dict(MappingSettings()),
+        "settings": settings_dict(settings),
         "preparation": asdict(prep or Preparation()),
         "output_names": {str(p): names[p] for p in trials},
         "humrep_lab_version": __version__,
