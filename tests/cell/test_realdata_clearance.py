@@ -45,7 +45,7 @@ def _load(path: Path, overground: bool):
 
 def _check(traj) -> bool:
     vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default,
-                                    n_rotations=2))
+                                    n_rotations=1))      # 3 tool frames: one per clamp position
     specimen = specimen_for_trajectory(traj)
     sweep = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels,
                            settings=MappingSettings(cell=CELL), specimen=specimen)
