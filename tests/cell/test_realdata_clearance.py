@@ -70,5 +70,5 @@ def test_every_real_trial_clears_the_cell(realdata):
     feasible = {name: _check(_load(realdata / rel, over)) for name, (rel, over)
                 in TRIALS.items() if (realdata / rel).exists()}
     assert feasible, "no real trial found"
-    # most trials have a clear, fast-enough mapping; every chosen one was checked above
-    assert sum(feasible.values()) >= len(feasible) - 2, feasible
+    # every trial has a clear, fast-enough mapping, and each was re-checked above
+    assert all(feasible.values()), feasible
