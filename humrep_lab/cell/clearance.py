@@ -515,3 +515,15 @@ def min_clearance(q: ArrayLike, T_EE_H: ArrayLike | None = None,
     ``T_EE_H`` in a cell (default cell; no specimen: the robot alone). The API the controller
     and the motion planners use for clearance alarms."""
     return trajectory_clearance(build_scene(cell, specimen, T_EE_H, model), q)
+
+
+def collision_hook(scene: Scene, threshold: float = 0.0):
+    """A callable ``(M, 6) URDF joints → (M,) bool`` "in collision": clearance below
+    ``threshold`` (m; 0: the shapes touch; pass ``scene.margin`` for a margin alarm) — the
+    ``clearance`` hook of the simulated controller (``instruments.fanuc.sim``). NaN joints count
+    as in collision."""
+
+    def in_collision(q: ArrayLike) -> NDArray[np.bool_]:
+        return ~(trajectory_clearance(scene, q).per_frame >= threshold)
+
+    return in_collision

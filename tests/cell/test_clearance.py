@@ -16,6 +16,7 @@ from humrep_lab.cell.clearance import (
     body_frames,
     build_scene,
     check_values,
+    collision_hook,
     min_clearance,
     segment_box,
     segment_segment,
@@ -151,3 +152,14 @@ def test_min_clearance_api_default_cell():
     home = min_clearance(np.zeros((1, 6)),
                          virtual_toolframes(Fixture()).T_EE_H[0], Specimen.for_activity("JJ", 0.3))
     assert home.clear
+
+
+def test_collision_hook_for_the_simulated_controller():
+    scene = build_scene()
+    hook = collision_hook(scene)
+    q = np.radians([[0.0, 0, 0, 0, 0, 0], [0.0, 140.0, 100.0, 0.0, 30.0, 0.0],
+                    [np.nan, 0, 0, 0, 0, 0]])
+    np.testing.assert_array_equal(hook(q), [False, True, True])
+    c = trajectory_clearance(scene, q[:1]).minimum
+    assert not collision_hook(scene, threshold=c)(q[:1])[0]
+    assert collision_hook(scene, threshold=c + 1e-9)(q[:1])[0]
