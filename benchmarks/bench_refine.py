@@ -9,6 +9,13 @@ per trial x plant: per iteration the nMAE (%, magnitude of the difference) of ev
 the duration error (%), the loads' error at peak (%), and whether every goal was met (pose 5 %,
 velocity 10 %, acceleration 15 %, duration 1 %, loads at peak 10 %) and in which iteration.
 Predictions on simulated plants, not measurements.
+
+``--raw`` keeps the trials as they are (Gaussian smoothing only); by default they are first
+low-passed as the study's desired data were at capture (AADL: 4th-order Butterworth, 6 Hz, §2.1)
+— verification low-passes the *achieved* at 8 Hz and not the desired, so desired content above
+8 Hz is an error no replay can avoid. Each trial also gets one ``floor/...`` line: the
+verification of a perfect replay (the mapped joints themselves, dense, on time), the lowest
+nMAE any robot could score on that desired.
 """
 
 from __future__ import annotations
@@ -27,9 +34,10 @@ from _common import emit
 from humrep_lab.mapping.sweep import map_toolframes
 from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
 from humrep_lab.motion.activities import parse_activity
-from humrep_lab.motion.smoothing import smooth_gaussian
+from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
 from humrep_lab.program.motion_program import build_program, to_tp
 from humrep_lab.program.refine import Desired, RefineSettings, best_iteration, goals_met, refine
+from humrep_lab.verify.verification import AchievedJoints, verify
 from instruments.fanuc.controller_model import simulate
 from instruments.fanuc.plant import random_plant
 
@@ -45,15 +53,24 @@ def _path(p: Path) -> Path:
 
 
 def main() -> None:
-    seeds = [int(s) for s in (sys.argv[1] if len(sys.argv) > 1 else "1,2,3").split(",")]
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    raw = "--raw" in sys.argv[1:]
+    seeds = [int(s) for s in (args[0] if args else "1,2,3").split(",")]
     for name, (path, seconds, overground) in bench_mapping.TRIALS.items():
         traj = bench_mapping.load(_path(path), seconds, overground)
+        traj = traj.replace(activity=parse_activity(ACTIVITY[name]).value)
+        if not raw:       # as the study's desired data were filtered at capture (6 Hz)
+            traj = smooth_butterworth(traj, 6.0, 4)
         # the study's preparation: Gaussian smoothing 15/10/7 before mapping
-        traj = smooth_gaussian(traj.replace(activity=parse_activity(ACTIVITY[name]).value))
+        traj = smooth_gaussian(traj)
         length = traj.humerus_length_or_default
         vt = virtual_toolframes(Fixture(humerus_length=length))
         r = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels).chosen
         desired = Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
+        perfect = verify(traj, AchievedJoints(r.times, r.q, r.T_R_MC, r.T_EE_H))
+        emit(f"floor/{name}", len(traj), 0.0, prefilter_hz=None if raw else 6.0,
+             perfect_replay_nmae_percent={v: round(x["magnitude_of_difference"], 3)
+                                          for v, x in perfect.nmae_percent.items()})
         for seed in seeds:
             plant = random_plant(seed).controller_settings()
 
@@ -68,6 +85,7 @@ def main() -> None:
             met = [it.index for it in its if goals_met(it.metrics)]
             best = best_iteration(its)
             emit(f"refine/{name}/plant{seed}", len(traj), seconds_,
+                 prefilter_hz=None if raw else 6.0,
                  plant=random_plant(seed).as_dict(),
                  goals_met_at_iteration=met[0] if met else None,
                  kinematic_goals_met_at_iteration=next(

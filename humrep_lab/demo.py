@@ -1,7 +1,8 @@
 """``humrep demo``: the offline chain that exists so far, on the bundled CMU 14_14 jumping jacks.
 
 read (ASF/AMC) → window 0–3.8 s → resample 200 Hz → Gaussian smoothing → map against the
-paper's 36 virtual tool frames → subsample and write the FANUC programs → run them on a *plant*
+paper's 36 virtual tool frames → choose the waypoints by predicted replay (``program/choose.py``,
+as ``humrep program --waypoints auto``) and write the FANUC programs → run them on a *plant*
 (the controller model with constants drawn from their plausible range, not the planner's) and
 refine segment times and waypoints from each run (``program/refine.py``, at most 3 times) →
 observe the best run's humerus as a tracker would (100 Hz, its own clock 0.02 % fast, 0.1 mm /
@@ -63,13 +64,15 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
     """Run the chain and write its outputs into ``out_dir``; returns the summary."""
     import numpy as np
 
+    from humrep_lab.fileio import write_json
     from humrep_lab.geometry import inv
     from humrep_lab.mapping.report import write_outputs
     from humrep_lab.mapping.sweep import map_toolframes
     from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
     from humrep_lab.motion.io import read_trajectory, write_trajectory
     from humrep_lab.motion.prepare import ConvertSettings, prepare
-    from humrep_lab.program.motion_program import build_program, to_tp
+    from humrep_lab.program.choose import choose_waypoints
+    from humrep_lab.program.motion_program import to_tp
     from humrep_lab.program.refine import (
         LOAD_GOAL_PERCENT,
         Desired,
@@ -77,6 +80,7 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
         best_iteration,
         refine,
     )
+    from humrep_lab.verify.context import write_context
     from humrep_lab.verify.report import trial_report
     from humrep_lab.verify.verification import VerifySettings, verify, write_verification
     from humrep_lab.verify.verify_kinetics import write_kinetics
@@ -101,7 +105,9 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
 
     r = sweep.chosen
     length = traj.humerus_length_or_default
-    mp = build_program(r.times, r.q, r.T_EE_H, length, "CMU14_14_JJ")
+    # the default `humrep program --waypoints auto`: candidates predicted on the planner model
+    mp, choice = choose_waypoints(r.times, r.q, r.T_EE_H, length, "CMU14_14_JJ",
+                                  activity=traj.activity)
     plant = random_plant(DEMO_PLANT_SEED)
     plant_settings = plant.controller_settings()
     save_plant(plant, out_dir / "plant.toml")
@@ -131,6 +137,17 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
                                  achieved=str(out_dir / "achieved_tracker.parquet"))
     vdoc = write_verification(result, vdir)
     kdoc = write_kinetics(result, traj.humerus_length_or_default, vdir)
+    program_json = out_dir / f"{main.name}.program.json"
+    write_json(program_json, {"name": main.name, "points_kept": len(best.program.q),
+                              "frames": len(r.times), "segment_ms": {
+                                  k: round(float(f(best.program.durations_s)) * 1e3, 3)
+                                  for k, f in (("min", np.min), ("max", np.max),
+                                               ("mean", np.mean))},
+                              "programmed_duration_s": round(float(
+                                  best.program.durations_s.sum()), 6),
+                              "waypoint_choice": choice, "refined_iteration": best.index})
+    write_context(vdir, joints=(run.times, run.q), mapping=out_dir / report["outputs"][-1],
+                  program=program_json)
     report_dir = trial_report(vdir, out_dir / "report")
     loads_ok = {name: abs(kdoc["errors"][name]["error_at_peak_percent"]) <= LOAD_GOAL_PERCENT
                 for name in ("axial_force", "bending_moment", "torsional_moment")}
@@ -150,7 +167,8 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
         "max_pos_err_mm": report["max_pos_err_mm"],
         "max_rot_err_deg": report["max_rot_err_deg"],
         "program": {"name": main.name, "points": len(best.program.q),
-                    "initial_points": len(mp.q),
+                    "initial_points": len(mp.q), "waypoints": choice["chosen"],
+                    "waypoint_choice": choice["reason"],
                     "segment_ms_mean": round(float(best.program.durations_s.mean()) * 1e3, 2),
                     "path_error_max_mm": round(best.program.subsample.errors.summary()
                                                ["path_distal_max_mm"], 3),
@@ -208,6 +226,7 @@ def _demo(args: argparse.Namespace) -> int:
     print(f"  tracking error: {summary['max_pos_err_mm']:.1e} mm, "
           f"{summary['max_rot_err_deg']:.1e} deg")
     pr = summary["program"]
+    print(f"  waypoints (--waypoints auto): {pr['waypoint_choice']}")
     print(f"  program {pr['name']}: {pr['initial_points']} -> {pr['points']} waypoints "
           "(refined), "
           f"{pr['segment_ms_mean']} ms mean segment, joint-interpolated path error up to "

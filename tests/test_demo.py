@@ -14,6 +14,8 @@ def test_demo_runs_the_chain_and_writes_every_stage(tmp_path, capsys):
     assert summary["toolframes"] == 6 and summary["feasible_toolframes"] >= 1
     assert summary["max_pos_err_mm"] < 1e-6                      # exact IK tracking
     assert summary["program"]["points"] > 2
+    assert summary["program"]["waypoints"] in ("nonuniform+min_segment", "nonuniform", "uniform")
+    assert summary["program"]["waypoint_choice"].startswith(summary["program"]["waypoints"])
     assert summary["program"]["predicted_s"] >= summary["program"]["programmed_s"] - 0.05
     assert set(summary["verification"]["nmae_percent"]) == {
         "position", "orientation", "linear_velocity", "angular_velocity",
@@ -35,6 +37,13 @@ def test_demo_runs_the_chain_and_writes_every_stage(tmp_path, capsys):
     assert "<title>Verification of cmu_14_14_JJ</title>" in page   # titled by the trial
     assert "Goal for the loads" in page and "Tempo error" in page
     assert (out / "report" / "humerothoracic_angles.png").is_file()
+    # joints against their limits, the mapping and the program in the report
+    assert (out / "report" / "joints.png").is_file() and "Joints against their limits" in page
+    ctx = json.loads((out / "verification" / "context.json").read_text())
+    assert set(ctx["joints"]) == {"J1", "J2", "J3", "J4", "J5", "J6"}
+    assert all(0 < j["peak_speed_utilisation"] <= 1.0 + 1e-9 for j in ctx["joints"].values())
+    assert ctx["mapping"]["toolframe"] == summary["chosen_toolframe"]
+    assert ctx["program"]["points_kept"] == summary["program"]["points"]
     kin = json.loads((out / "verification" / "kinetics.json").read_text())
     assert set(kin["pass"]) == {"axial_force", "bending_moment", "torsional_moment"}
     for name in ("cmu_14_14_JJ.mapping.json", "CMU14_14_JJ.LS", "CMU14_14_JJ_INIT.LS",

@@ -94,6 +94,50 @@ def read_trajectory(path: str | Path, *, side: Side | None = None,
     return reader(path, **kwargs)
 
 
+def read_provenance(path: str | Path) -> dict | None:
+    """The provenance record (``humrep_provenance``, written by ``humrep motion convert``, the
+    demo and the session's prepare step) of one of our ``.parquet``/``.csv`` trials, or
+    ``None`` when the file has none or is of another kind. Raises :class:`InputFormatError`
+    when the record is there but not a JSON object."""
+    import json
+
+    from humrep_lab.motion.settings import PROVENANCE_KEY
+
+    path = Path(path)
+    kind = _kind(path)
+    raw: str | None = None
+    if kind == "parquet":
+        import pyarrow.parquet as pq
+
+        try:
+            meta = pq.read_schema(path).metadata or {}
+        except (OSError, ValueError):
+            return None
+        value = meta.get(PROVENANCE_KEY.encode())
+        raw = None if value is None else value.decode("utf-8", "replace")
+    elif kind == "csv":
+        try:
+            with open(path, encoding="utf-8", errors="replace") as fh:
+                for line in fh:
+                    if not line.startswith("#"):
+                        break
+                    key, sep, value = line[1:].strip().partition(":")
+                    if sep and key.strip() == PROVENANCE_KEY:
+                        raw = json.loads(value)
+                        break
+        except (OSError, ValueError):
+            return None
+    if raw is None:
+        return None
+    try:
+        doc = json.loads(raw) if isinstance(raw, str) else raw
+    except ValueError:
+        doc = None
+    if not isinstance(doc, dict):
+        raise InputFormatError("is not a JSON object", path=path, field=PROVENANCE_KEY)
+    return doc
+
+
 def write_trajectory(traj: Trajectory, path: str | Path, *,
                      metadata: Mapping[str, str] | None = None) -> None:
     """Write a trajectory, choosing the format by file name (atomically: temp file + rename).

@@ -49,9 +49,16 @@ def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, di
     else:
         start, end = activity_window(traj, act)
         if (start, end) != (0, len(traj)):
+            # what the margin actually widened on each side (clipped at the capture's ends), in
+            # frames of this clock and in s, so verification can trim exactly that
+            s0, e0 = activity_window(traj, act, margin=0)
+            rate = traj.rate if len(traj) > 1 else 1.0
+            widened = (s0 - start, end - e0)
             traj = window_frames(traj, start, end)
             ops.append({"op": "activity_window", "activity": act.value,
-                        "margin_frames": act_settings.margin_frames, "frames": len(traj)})
+                        "margin_frames": act_settings.margin_frames, "frames": len(traj),
+                        "widened_frames": list(widened),
+                        "widened_s": [round(w / rate, 9) for w in widened]})
 
     if settings.despike:
         traj, record = despike(traj)

@@ -78,6 +78,12 @@ class RefineSettings:
     """A waypoint is searched no later than this many times its recorded spacing after the
     previous one."""
     stretch_margin_s: float = 0.004
+    path_at_turnarounds: bool = True
+    path_error: str = "time"
+    time_path_tempo: float = 0.02
+    """Correct also the waypoints where the desired motion nearly stops (turnarounds, where
+    the accelerations peak), at their interpolated pass times; the filter shrinks the motion
+    most there."""
     """A segment counts as stretched by the controller when its achieved spacing exceeds the
     programmed one by this much more than the run's median excess (half an ITP period)."""
 
@@ -118,6 +124,9 @@ class Measurement:
     q_at_pass: Array
     floor_s: float
     typical_excess_s: float
+    q_at_time: Array | None = None
+    """The achieved joints (K, 6) at each waypoint's recorded time plus the delay (the time
+    base verification compares on)."""
 
     @property
     def tempo(self) -> float:
@@ -190,11 +199,12 @@ def measure(desired: Desired, mp: MotionProgram, run_t: Array, run_q: Array,
     p = _fill_ends(p, t_rec)          # ends: the recorded spacing from the nearest measured
     err = p - offset - t_rec
     q_at = np.stack([np.interp(p, run_t, run_q[:, j]) for j in range(6)], axis=1)
+    q_time = np.stack([np.interp(t_rec + offset, run_t, run_q[:, j]) for j in range(6)], axis=1)
     achieved = np.diff(p)
     both = reliable[:-1] & reliable[1:]
     typical, floor = _fit_spacing(mp.durations_s[both], achieved[both])
     return Measurement(p=p, reliable=reliable, offset_s=offset, timing_error_s=err,
-                       achieved_s=achieved, q_at_pass=q_at, floor_s=floor,
+                       achieved_s=achieved, q_at_pass=q_at, floor_s=floor, q_at_time=q_time,
                        typical_excess_s=typical)
 
 
@@ -275,9 +285,12 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     C_new[0] = 0.0
     C_new = np.maximum.accumulate(C_new)
     # path: move interior waypoints towards where the robot should have been
-    dq = desired.q[mp.indices] - m.q_at_pass
+    timed = (s.path_error == "time" and m.q_at_time is not None
+             and abs(m.tempo - 1.0) <= s.time_path_tempo)
+    dq = desired.q[mp.indices] - (m.q_at_time if timed else m.q_at_pass)
     dq[[0, -1]] = 0.0
-    dq[~m.reliable] = 0.0
+    if not s.path_at_turnarounds:
+        dq[~m.reliable] = 0.0
     step = np.clip(s.path_gain * dq, -s.max_step_rad, s.max_step_rad)
     q_new = mp.q + step
     # merge segments the controller cannot follow (shorter than the learned floor)

@@ -95,7 +95,7 @@ def settings_from_args(args: argparse.Namespace):
         estimate_rate=args.fit_rate, max_clock_drift=0.0 if args.fixed_rate else 0.0005,
         frame_fit=args.frame_fit or ("none" if args.mapping else "yaw"),
         activity=args.activity, trim_frames=tuple(args.trim) if args.trim else None,
-        pass_metric=args.pass_metric)
+        pass_metric=args.pass_metric, known_offset_s=getattr(args, "known_offset", None))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -103,14 +103,19 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from humrep_lab.motion.activities import Activity, activity_of, parse_activity
-    from humrep_lab.motion.io import read_trajectory
+    from humrep_lab.motion.io import read_provenance, read_trajectory
     from humrep_lab.verify.metrics import GOAL_OF
     from humrep_lab.verify.signals import VARIABLES
-    from humrep_lab.verify.verification import verify, write_verification
+    from humrep_lab.verify.verification import trim_from_provenance, verify, write_verification
 
     settings = settings_from_args(args)
     desired_path = Path(args.desired)
     desired = read_trajectory(desired_path)
+    if settings.trim_frames is None and len(desired) > 1:
+        # trim exactly what the preparation widened the activity window by (and its ramps)
+        trim = trim_from_provenance(read_provenance(desired_path), desired.rate)
+        if trim is not None:
+            settings = dataclasses.replace(settings, trim_frames=trim)
     if activity_of(desired) is Activity.GENERIC:        # e.g. UEK_015_JJ_free_01.parquet
         named = parse_activity(desired_path.name, strict=False)
         if named is not Activity.GENERIC:
@@ -121,6 +126,15 @@ def run(args: argparse.Namespace) -> int:
     result = verify(desired, achieved, settings=settings)
     result = dataclasses.replace(result, desired=str(desired_path), achieved=str(achieved_path))
     doc = write_verification(result, args.out)
+    from humrep_lab.verify.context import find_program_json, write_context
+    from humrep_lab.verify.verification import AchievedJoints
+
+    write_context(args.out,
+                  joints=(achieved.times, achieved.q) if isinstance(achieved, AchievedJoints)
+                  else None,
+                  mapping=Path(args.mapping) if args.mapping else None,
+                  program=Path(args.program) if args.program else find_program_json(
+                      achieved_path))
     kin = None
     if not args.no_kinetics:
         from humrep_lab.verify.verify_kinetics import write_kinetics
@@ -144,7 +158,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{desired_path.name} vs {achieved_path.name}: {doc['frames']} frames "
               f"{doc['window']['start_s']:.3f}..{doc['window']['end_s']:.3f} s, offset "
               f"{al['offset_s'] * 1e3:.2f} ms, rate {al['rate']:.5f}, yaw "
-              f"{al['yaw_deg']:.3f} deg, correlation {al['correlation']:.5f}; axes {doc['axes']}")
+              f"{al['yaw_deg']:.3f} deg, correlation "
+              f"{'n/a' if al['correlation'] is None else format(al['correlation'], '.5f')}; "
+              f"axes {doc['axes']}")
         print(f"  nMAE %{'':22s}" + "".join(f"{k:>8s}" for k in ("ML", "AP", "IS"))
               + "   |d-a|  |d|-|a|  goal  pass")
         for var in VARIABLES:
@@ -165,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
               f"{'yes' if tp['pass'] else 'NO'}; clock: {tp['clock']})")
         for note in doc["notes"]:
             print(f"  note: {note}")
-        names = ["verification.json", "signals.parquet"]
+        names = ["verification.json", "signals.parquet", "context.json"]
         names += [] if kin is None else ["kinetics.json", "kinetics.parquet"]
         print("  wrote " + ", ".join(str(Path(args.out) / n) for n in names))
     return 0 if ok else 1
@@ -206,7 +222,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                     "trial's)")
     p.add_argument("--trim", type=number(int, minimum=0, what="a frame count >= 0"), nargs=2,
                    default=None, metavar=("START", "END"),
-                   help="desired frames left out at each end (default: per activity)")
+                   help="desired frames left out at each end (default: what the trial's "
+                        "preparation widened its activity window by, from its provenance; "
+                        "else per activity)")
+    p.add_argument("--program", default=None, metavar="NAME.program.json",
+                   help="the program that was replayed, summarised in the report (default: "
+                        "the single *.program.json beside ACHIEVED, if any)")
+    p.add_argument("--known-offset", type=float, default=None, metavar="S",
+                   help="the achieved clock is known (device clocks synchronized): achieved "
+                        "time = S + desired time, no offset or rate fitted (the fitted rate is "
+                        "still reported as tempo error)")
     p.add_argument("--pass-metric", default="magnitude_of_difference",
                    choices=("magnitude_of_difference", "difference_of_magnitudes", "all"))
     p.set_defaults(func=run)

@@ -229,7 +229,10 @@ def _spans_from_signals(df: pd.DataFrame | None, window: tuple[float, float] | N
         if d is None or df is None:
             out[var] = {k: math.nan for k in (*AXES, "magnitude")}
             continue
-        d = d[_window_mask(df["t"].to_numpy(dtype=float), window)]
+        if "in_window" in df.columns:       # the whole record with the window marked
+            d = d[df["in_window"].to_numpy(dtype=bool)]
+        else:                               # older files: the window's rows (or times)
+            d = d[_window_mask(df["t"].to_numpy(dtype=float), window)]
         with np.errstate(invalid="ignore"):
             spans = {ax: float(np.nanmax(d[:, j]) - np.nanmin(d[:, j]))
                      for j, ax in enumerate(AXES)}
@@ -718,6 +721,102 @@ def _kinetics_table_html(trial: TrialData) -> str:
             + "</table>\n")
 
 
+def _context(directory: Path) -> dict | None:
+    """``context.json`` of a verification folder (joints vs limits, mapping, program), or None
+    when absent or unreadable (older folders)."""
+    from humrep_lab.verify.context import CONTEXT_FILE
+
+    path = directory / CONTEXT_FILE
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _joints_figure(directory: Path, context: dict | None, trial_name: str, path: Path
+                   ) -> Path | None:
+    """Achieved joint positions (FANUC convention, deg) between their limits (top) and joint
+    speeds as a fraction of their limits (bottom), from ``joints.parquet``."""
+    from humrep_lab.robot.conventions import urdf_to_fanuc
+    from humrep_lab.robot.limits import velocity_utilisation
+    from humrep_lab.robot.model import m20ia
+    from humrep_lab.verify.context import JOINT_NAMES, JOINTS_FILE
+
+    f = directory / JOINTS_FILE
+    if context is None or context.get("joints") is None or not f.is_file():
+        return None
+    try:
+        df = pd.read_parquet(f)
+        t = df["t"].to_numpy(dtype=float)
+        q = df[[f"q{j + 1}" for j in range(6)]].to_numpy(dtype=float)
+    except Exception:          # an unreadable joints file: no figure, the table still shows
+        return None
+    lim = m20ia().limits
+    qf = np.degrees(urdf_to_fanuc(q))
+    util = velocity_utilisation(np.gradient(q, t, axis=0), lim) if len(t) > 1 else None
+    plt = _pyplot()
+    fig, axs = plt.subplots(2, 6, figsize=(15, 5), sharex=True)
+    fig.subplots_adjust(left=0.05, right=0.99, bottom=0.1, top=0.86, wspace=0.45, hspace=0.12)
+    for j, name in enumerate(JOINT_NAMES):
+        top, bottom = axs[0, j], axs[1, j]
+        top.plot(t, qf[:, j], color="tab:orange", lw=1)
+        for v in (lim.lower[j], lim.upper[j]):
+            top.axhline(np.degrees(v), color="tab:red", lw=0.8, ls="--")
+        top.set_title(name, fontsize=10)
+        if util is not None:
+            bottom.plot(t, 100 * util[:, j], color="tab:blue", lw=1)
+        bottom.axhline(100, color="tab:red", lw=0.8, ls="--")
+        bottom.set_ylim(0, 110)
+        bottom.set_xlabel("time (s)")
+        for ax in (top, bottom):
+            _few_ticks(ax)
+            ax.grid(True, alpha=0.3)
+    axs[0, 0].set_ylabel("position (deg, FANUC)")
+    axs[1, 0].set_ylabel("speed / limit (%)")
+    fig.suptitle(f"{trial_name}: achieved joints against their limits (red dashed)",
+                 fontsize=11)
+    return _save(fig, path)
+
+
+def _context_html(context: dict | None) -> str:
+    """Tables: joints against their limits, the mapping and the program."""
+    if context is None:
+        return ("<p class=\"note\">no context.json: joints against their limits, the mapping "
+                "and the program are not available (humrep verify with --mapping writes it)</p>\n")
+    parts = []
+    joints = context.get("joints")
+    if isinstance(joints, dict):
+        head = ("<tr><th>joint</th><th>used (deg)</th><th>limits (deg)</th><th>closest to a "
+                "limit (deg)</th><th>peak speed (deg/s)</th><th>limit (deg/s)</th><th>speed / "
+                "limit</th></tr>")
+        rows = []
+        for name, j in joints.items():
+            u = j.get("peak_speed_utilisation")
+            ok = u is not None and u <= 1.0 and (j.get("min_margin_deg") or 0) >= 0
+            rows.append(
+                f"<tr><th class=\"name\">{html.escape(name)}</th>"
+                f"<td>{_fmt(j.get('min_deg'), 1)} … {_fmt(j.get('max_deg'), 1)}</td>"
+                f"<td>{_fmt(j.get('lower_deg'), 1)} … {_fmt(j.get('upper_deg'), 1)}</td>"
+                f"<td>{_fmt(j.get('min_margin_deg'), 1)}</td>"
+                f"<td>{_fmt(j.get('peak_speed_deg_s'), 1)}</td>"
+                f"<td>{_fmt(j.get('speed_limit_deg_s'), 0)}</td>"
+                f"<td class=\"{'pass' if ok else 'fail'}\">"
+                f"{'—' if u is None else f'{100 * u:.0f} %'}</td></tr>")
+        parts.append("<h3>Joints against their limits</h3>\n<table>" + head + "".join(rows)
+                     + "</table>\n")
+    for key, title in (("mapping", "Mapping"), ("program", "Program")):
+        doc = context.get(key)
+        if isinstance(doc, dict):
+            parts.append(f"<h3>{title}</h3>\n<table>" + "".join(
+                f"<tr><th class=\"name\">{html.escape(k)}</th><td class=\"name\">"
+                f"{html.escape(json.dumps(json_safe(v)) if isinstance(v, dict | list) else str(v))}"
+                "</td></tr>" for k, v in doc.items() if v is not None) + "</table>\n")
+    return "".join(parts) or "<p class=\"note\">context.json is empty</p>\n"
+
+
 def trial_report(verification_dir: str | Path, out_dir: str | Path | None = None, *,
                  name: str | None = None) -> Path:
     """Write the report of one verification folder; return the path of its ``index.html``.
@@ -749,9 +848,15 @@ def trial_report(verification_dir: str | Path, out_dir: str | Path | None = None
     kp = _kinetics_figure(trial, out / "kinetics.png")
     if kp is not None:
         figures.append((kp, "kinetics: axial force, bending and torsional moment"))
+    context = _context(trial.directory)
+    jp = _joints_figure(trial.directory, context, trial.name, out / "joints.png")
+    if jp is not None:
+        figures.append((jp, "achieved joint positions and speeds against their limits"))
     summary = _trial_summary(trial, [p.name for p, _ in figures])
     write_json(out / "summary.json", summary)
     _copy(trial.directory / VERIFICATION_FILE, out / VERIFICATION_FILE)
+    if context is not None:
+        write_json(out / "context.json", context)
     if trial.kinetics_info is not None:
         _copy(trial.directory / KINETICS_JSON, out / KINETICS_JSON)
 
@@ -778,6 +883,7 @@ def trial_report(verification_dir: str | Path, out_dir: str | Path | None = None
     body.append("<h2>Temporal and spatial alignment</h2>\n" + _alignment_html(v.get("alignment")))
     body.append(_tempo_html(v.get("tempo"), v.get("calibration_error")))
     body.append("<h2>Kinetics</h2>\n" + _kinetics_table_html(trial))
+    body.append("<h2>Robot, mapping and program</h2>\n" + _context_html(context))
     body.append("<h2>Trends</h2>\n")
     body += [_figure_html(p, cap) for p, cap in figures] or [
         "<p class=\"note\">no signals to plot</p>\n"]

@@ -88,6 +88,36 @@ smoothed like a jumping jack)."""
 
 _UNIFORM_RTOL = 1e-3
 
+
+def trim_from_provenance(provenance: Mapping | None, rate_hz: float) -> tuple[int, int] | None:
+    """The (start, end) frames to leave out of the statistics for a trial prepared by
+    :func:`humrep_lab.motion.prepare.prepare` (its provenance record, stored under
+    ``humrep_provenance``): exactly the frames the activity window was widened by on each side
+    (``widened_s``, at the trial's rate ``rate_hz``), the padded frames smoothing kept beyond
+    them (``pad_length − pad_removal``) and the ramp frames of an augmentation.
+    ``None`` when the record has no activity window or augmentation (then :data:`TRIM_FRAMES`
+    applies) or no provenance is given."""
+    if not provenance:
+        return None
+    ops = provenance.get("operations") or []
+    trim = [0, 0]
+    found = False
+    for op in ops:
+        if not isinstance(op, Mapping):
+            continue
+        if op.get("op") == "activity_window" and "widened_s" in op:
+            found = True
+            trim = [t + round(float(w) * rate_hz) for t, w in zip(trim, op["widened_s"],
+                                                                         strict=True)]
+        elif op.get("op") == "smooth" and found:
+            # the padded frames smoothing keeps (pad_length - pad_removal per side)
+            extra = int(op.get("pad_length", 0)) - int(op.get("pad_removal", 0))
+            trim = [t + max(extra, 0) for t in trim]
+        elif op.get("op") == "augment":
+            found = True
+            trim = [t + int(op["frames_per_side"]) for t in trim]
+    return (trim[0], trim[1]) if found else None
+
 TEMPO_GOAL_PERCENT = 1.0
 """A replay whose fitted rate differs from 1 by more than this (%) fails: its duration is not
 within 1 % of the recording's (the issue's goal; the study tuned a speed multiplier instead)."""
@@ -131,7 +161,11 @@ class VerifySettings:
     or ``"desired"``; ``activity``: overrides the trial's; ``trim_frames``: (start, end) frames
     overriding :data:`TRIM_FRAMES`; ``magnitude_span``, ``pass_metric``: see
     :mod:`humrep_lab.verify.metrics`; ``length_scale_m``: orientation weight of the frame fit
-    (None: the trial's humerus length, else 0.3 m).
+    (None: the trial's humerus length, else 0.3 m); ``known_offset_s``: the achieved clock is
+    known (device clocks synchronized, e.g. ``recording/sync.py``: seconds since the trigger
+    edge), so ``tau = known_offset_s + t`` is used as it is, no offset or rate fitted; the rate
+    that would fit best is still measured and reported as the tempo error (``clock``
+    ``"known"``).
     """
 
     cutoff_hz: float | None = 8.0
@@ -149,6 +183,7 @@ class VerifySettings:
     magnitude_span: MagnitudeSpan = "range"
     pass_metric: PassMetric = "magnitude_of_difference"
     length_scale_m: float | None = None
+    known_offset_s: float | None = None
 
     def __post_init__(self) -> None:
         checks = [
@@ -170,6 +205,8 @@ class VerifySettings:
              "trim_frames", "two frame counts >= 0"),
             (self.length_scale_m is None or self.length_scale_m > 0, "length_scale_m",
              "a length > 0 m or None"),
+            (self.known_offset_s is None or bool(np.isfinite(self.known_offset_s)),
+             "known_offset_s", "a finite offset in s or None"),
         ]
         for ok, name, expected in checks:
             if not ok:
@@ -222,6 +259,21 @@ class Alignment:
 
 
 @dataclass(frozen=True, eq=False)
+class Record:
+    """The compared signals over every desired frame the achieved record covers (R frames):
+    ``times`` (R,) desired clock, ``achieved_times`` (R,), ``in_window`` (R,) the frames of the
+    statistics window, the signals in the thorax axes and the humerus poses (lab, m)."""
+
+    times: Array
+    achieved_times: Array
+    in_window: NDArray[np.bool_]
+    desired_signals: Signals
+    achieved_signals: Signals
+    T_lab_humerus_desired: Array
+    T_lab_humerus_achieved: Array
+
+
+@dataclass(frozen=True, eq=False)
 class VerificationResult:
     """The comparison over the verification window (M frames), SI units.
 
@@ -254,6 +306,9 @@ class VerificationResult:
     calibration_error: Mapping[str, object] | None = None
     """With trusted frames (``frame_fit="none"`` on measured poses): the yaw (deg) and
     translation (m) a yaw + translation fit would still have absorbed."""
+    record: Record | None = None
+    """Every desired frame inside the achieved record (the window plus the trimmed ends), for
+    plots and ``signals.parquet``; the statistics use only ``record.in_window``."""
 
     @property
     def frames(self) -> int:
@@ -403,10 +458,13 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
                      f"is reported as calibration error: yaw {calibration['yaw_deg']:.3f} deg, "
                      f"translation {calibration['translation_mm_norm']:.2f} mm")
 
-    # -- signals -------------------------------------------------------------------------
-    kin_d = kinematic_signals(t_d, T_d, T_ref).take(win)
-    T_dw = T_d[win]
-    T_aw = interpolate_poses(t_a, T_a, tau)
+    # -- signals (every desired frame inside the achieved record; the window is a subset) --
+    rec = (tau_all >= t_a[0] - eps) & (tau_all <= t_a[-1] + eps)
+    tau_rec = tau_all[rec]
+    in_win = win[rec]
+    kin_d = kinematic_signals(t_d, T_d, T_ref).take(rec)
+    T_dw = T_d[rec]
+    T_aw = interpolate_poses(t_a, T_a, tau_rec)
     if s.origin == "desired":
         T_ref_a = T_ref
     else:
@@ -420,15 +478,22 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
     w_a = nearest_equivalent_rotvecs(w_a, kin_d.orientation)
     kin_a = Signals(
         position=p_a, orientation=w_a,
-        linear_velocity=k * interp_rows(t_a, kin_a_full.linear_velocity, tau),
-        angular_velocity=k * interp_rows(t_a, kin_a_full.angular_velocity, tau),
-        linear_acceleration=k**2 * interp_rows(t_a, kin_a_full.linear_acceleration, tau),
-        angular_acceleration=k**2 * interp_rows(t_a, kin_a_full.angular_acceleration, tau))
+        linear_velocity=k * interp_rows(t_a, kin_a_full.linear_velocity, tau_rec),
+        angular_velocity=k * interp_rows(t_a, kin_a_full.angular_velocity, tau_rec),
+        linear_acceleration=k**2 * interp_rows(t_a, kin_a_full.linear_acceleration, tau_rec),
+        angular_acceleration=k**2 * interp_rows(t_a, kin_a_full.angular_acceleration, tau_rec))
     # geodesic orientation error rotvec((R_d R_ref^T)(R_a R_ref_a^T)^T), lab frame
-    R_rel_d = T_dw[:, :3, :3] @ T_ref[:3, :3].T
-    R_rel_a = T_aw[:, :3, :3] @ T_ref_a[:3, :3].T
+    R_rel_d = T_dw[in_win][:, :3, :3] @ T_ref[:3, :3].T
+    R_rel_a = T_aw[in_win][:, :3, :3] @ T_ref_a[:3, :3].T
     e_rot = relative_rotvecs(_as_pose(R_rel_d), _as_pose(R_rel_a))
 
+    record = Record(times=t_d[rec].copy(), achieved_times=tau_rec.copy(), in_window=in_win,
+                    desired_signals=kin_d.rotated(A), achieved_signals=kin_a.rotated(A),
+                    T_lab_humerus_desired=T_dw.copy(), T_lab_humerus_achieved=T_aw)
+    kin_d = kin_d.take(in_win)
+    kin_a = kin_a.take(in_win)
+    T_dw = T_dw[in_win]
+    T_aw = T_aw[in_win]
     D = kin_d.rotated(A)
     Aa = kin_a.rotated(A)
     e_rot = e_rot @ A.T
@@ -448,15 +513,23 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
                             correlation=ta.correlation),
         axes=axes, R_axes_lab=A, nmae_percent=nmae, spans=spans,
         passed=passes(nmae, s.pass_metric), settings=s, notes=tuple(notes), tempo=tempo,
-        calibration_error=calibration)
+        calibration_error=calibration, record=record)
 
 
 def _tempo_policy(ta: TimeAlignment, t_d: Array, sig_d: Array, t_a: Array, sig_a: Array,
                   groups: list[list[int]], s: VerifySettings, notes: list[str]
                   ) -> tuple[TimeAlignment, Tempo]:
-    """The alignment the comparison uses, from the free fit ``ta``: itself with
-    ``estimate_rate`` or inside the drift bound, else the offset-only alignment (rate 1)."""
+    """The alignment the comparison uses, from the free fit ``ta``: the known clock
+    (``known_offset_s``), itself with ``estimate_rate`` or inside the drift bound, else the
+    offset-only alignment (rate 1)."""
     fitted = float(ta.rate)
+    if s.known_offset_s is not None:
+        known = TimeAlignment(offset_s=float(s.known_offset_s), rate=1.0,
+                              correlation=float("nan"))
+        notes.append(f"achieved clock known (offset {s.known_offset_s * 1e3:.3f} ms given, no "
+                     f"offset or rate fitted); the fitted rate {fitted:.5f} is reported as the "
+                     "tempo error")
+        return known, Tempo(fitted, 1.0, "known")
     if s.estimate_rate:
         notes.append(f"clock rate fitted freely ({fitted:.5f}): the comparison absorbs any "
                      "tempo error (estimate_rate)")
@@ -522,14 +595,26 @@ def summary(result: VerificationResult) -> dict:
 
 def signals_frame(result: VerificationResult) -> pd.DataFrame:
     """The ``signals.parquet`` table: ``t`` (desired clock, s), ``achieved_t`` (achieved clock,
-    s), ``{src}_{VAR}_{axis}`` (SI) and ``{src}_hum_r11..r33, {src}_hum_px..pz`` (lab, m)."""
-    cols: dict[str, ArrayLike] = {"t": result.times, "achieved_t": result.achieved_times}
-    for src, sig in (("desired", result.desired_signals), ("achieved", result.achieved_signals)):
+    s), ``in_window`` (True inside the statistics window; the rows outside are the trimmed ends
+    the achieved record still covers, for plots only), ``{src}_{VAR}_{axis}`` (SI) and
+    ``{src}_hum_r11..r33, {src}_hum_px..pz`` (lab, m). Readers that select the rows inside the
+    window (``window`` in ``verification.json``, or ``in_window``) get the statistics' frames."""
+    r = result.record
+    if r is None:         # a result built without its record: the window only
+        r = Record(times=result.times, achieved_times=result.achieved_times,
+                   in_window=np.ones(len(result.times), dtype=bool),
+                   desired_signals=result.desired_signals,
+                   achieved_signals=result.achieved_signals,
+                   T_lab_humerus_desired=result.T_lab_humerus_desired,
+                   T_lab_humerus_achieved=result.T_lab_humerus_achieved)
+    cols: dict[str, ArrayLike] = {"t": r.times, "achieved_t": r.achieved_times,
+                                  "in_window": np.asarray(r.in_window, dtype=bool)}
+    for src, sig in (("desired", r.desired_signals), ("achieved", r.achieved_signals)):
         for var in VARIABLES:
             for j, ax in enumerate(AXES):
                 cols[f"{src}_{var}_{ax}"] = sig[var][:, j]
-    for src, T in (("desired", result.T_lab_humerus_desired),
-                   ("achieved", result.T_lab_humerus_achieved)):
+    for src, T in (("desired", r.T_lab_humerus_desired),
+                   ("achieved", r.T_lab_humerus_achieved)):
         for i in range(3):
             for j in range(3):
                 cols[f"{src}_hum_r{i + 1}{j + 1}"] = T[:, i, j]
@@ -555,6 +640,7 @@ __all__ = [
     "TRIM_FRAMES",
     "AchievedJoints",
     "Alignment",
+    "Record",
     "Tempo",
     "TimeAlignment",
     "VerificationError",
@@ -562,6 +648,7 @@ __all__ = [
     "VerifySettings",
     "signals_frame",
     "summary",
+    "trim_from_provenance",
     "verify",
     "write_verification",
 ]

@@ -71,13 +71,16 @@ def test_trajectory_run_writes_the_contract(files, capsys):
                                                  "difference_of_magnitudes"}
     assert doc["goals_percent"] == {"pose": 5, "velocity": 10, "acceleration": 15}
     sig = pd.read_parquet(out / "signals.parquet")
-    assert len(sig) == doc["frames"]
+    # the whole compared record, the statistics window marked (the trimmed ends for plots)
+    assert int(sig["in_window"].sum()) == doc["frames"] and len(sig) > doc["frames"]
+    win = sig[sig["in_window"]]
     expected = {"t"} | {f"{s}_{v}_{a}" for s in ("desired", "achieved") for v in VARIABLES
                         for a in AXES} | {f"{s}_hum_r{i}{j}" for s in ("desired", "achieved")
                                           for i in (1, 2, 3) for j in (1, 2, 3)} | {
         f"{s}_hum_p{c}" for s in ("desired", "achieved") for c in "xyz"}
     assert expected <= set(sig.columns)
-    assert sig["t"].iloc[0] == pytest.approx(doc["window"]["start_s"])
+    assert win["t"].iloc[0] == pytest.approx(doc["window"]["start_s"])
+    assert win["t"].iloc[-1] == pytest.approx(doc["window"]["end_s"])
     # humerus poses in the file are rotations in the lab
     R = sig[[f"achieved_hum_r{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)]].to_numpy()
     R = R.reshape(-1, 3, 3)
