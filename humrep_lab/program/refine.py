@@ -20,10 +20,13 @@ One step (:func:`refine_step`), all in joint space, URDF rad, seconds:
    spacing exceeds the programmed one by more than the run's typical excess), the largest
    spacing it enforced is the *learned floor*; waypoints whose new segment would be shorter than
    that are dropped (segments merged), since the controller cannot follow them.
-3. **Path (ILC on the waypoints).** Each interior waypoint moves by ``gain`` × (desired joints
-   − achieved joints at its pass time), clipped per iteration, pre-compensating the corner
-   cutting of blending; first and last waypoints stay exact (the replay starts and ends at
-   rest on the mapped poses).
+3. **Path (ILC on the waypoints).** Each interior waypoint with a measured pass time
+   (optionally also the turnarounds, ``path_at_turnarounds``) moves by ``gain`` × (desired
+   joints − achieved joints), clipped per iteration, pre-compensating the corner cutting of
+   blending and the filter's attenuation. The achieved joints are taken at the waypoint's
+   recorded time plus the delay once the run's tempo is within 2 % (what verification
+   compares), before that at its pass time (cross-track). First and last waypoints stay exact
+   (the replay starts and ends at rest on the mapped poses).
 
 :func:`refine` iterates program → run (any ``execute`` callable, e.g. a plant) → metrics →
 program, and stops when every goal is met or after ``iterations`` refinements.
@@ -78,12 +81,19 @@ class RefineSettings:
     """A waypoint is searched no later than this many times its recorded spacing after the
     previous one."""
     stretch_margin_s: float = 0.004
-    path_at_turnarounds: bool = True
+    path_at_turnarounds: bool = False
     path_error: str = "time"
+    """Which joint error moves the waypoints: ``"time"`` — desired minus achieved at each
+    waypoint's recorded time plus the run's delay (the time base verification compares on:
+    it also sees the motion the filter shortens along the path) once the run's tempo is within
+    ``time_path_tempo``; ``"pass"`` — at the pass times (cross-track only), always."""
     time_path_tempo: float = 0.02
+    """|tempo − 1| below which the time-aligned error is used (a slower run first needs its
+    timing corrected: its time-aligned error is mostly lag)."""
     """Correct also the waypoints where the desired motion nearly stops (turnarounds, where
-    the accelerations peak), at their interpolated pass times; the filter shrinks the motion
-    most there."""
+    the accelerations peak), at their interpolated pass times. Off by default: measured on the
+    four real trials x 3 plants it met one more cell on 6 Hz-prefiltered trials but made the
+    raw box lift's acceleration worse (23-36 % instead of 20-29 %)."""
     """A segment counts as stretched by the controller when its achieved spacing exceeds the
     programmed one by this much more than the run's median excess (half an ITP period)."""
 
@@ -92,6 +102,9 @@ class RefineSettings:
             raise HumrepError(f"iterations: expected >= 0, got {self.iterations}")
         if not (0 < self.timing_gain <= 1.5 and 0 <= self.path_gain <= 1.5):
             raise HumrepError("timing_gain in (0, 1.5] and path_gain in [0, 1.5] expected")
+        if self.path_error not in ("time", "pass") or not 0 <= self.time_path_tempo < 0.5:
+            raise HumrepError(f"path_error 'time' or 'pass' and time_path_tempo in [0, 0.5) "
+                              f"expected, got {self.path_error!r}, {self.time_path_tempo}")
 
 
 @dataclass(frozen=True, eq=False)

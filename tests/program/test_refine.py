@@ -119,3 +119,12 @@ def test_cli_refine_on_a_plant_and_from_a_run(setup, tmp_path, capsys):
         it0["duration_error_percent"], abs=1e-6)
     assert (tmp_path / "one" / "iter_01" / "REFINE_TEST.LS").is_file()
     assert main([*common, "--out", str(tmp_path / "x")]) == 2       # neither run nor plant
+
+
+def test_refine_settings_reject_an_unknown_path_error():
+    from humrep_lab.errors import HumrepError
+    from humrep_lab.program.refine import RefineSettings
+
+    with pytest.raises(HumrepError, match="path_error"):
+        RefineSettings(path_error="cross")
+    assert RefineSettings().path_error == "time"
