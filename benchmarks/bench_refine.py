@@ -38,6 +38,7 @@ from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
 from humrep_lab.program.motion_program import build_program, to_tp
 from humrep_lab.program.refine import Desired, RefineSettings, best_iteration, goals_met, refine
 from humrep_lab.verify.verification import AchievedJoints, verify
+from humrep_lab.verify.verify_kinetics import verification_loads
 from instruments.fanuc.controller_model import simulate
 from instruments.fanuc.plant import random_plant
 
@@ -68,9 +69,13 @@ def main() -> None:
         r = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels).chosen
         desired = Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
         perfect = verify(traj, AchievedJoints(r.times, r.q, r.T_R_MC, r.T_EE_H))
+        errs = verification_loads(perfect, length)[3]
         emit(f"floor/{name}", len(traj), 0.0, prefilter_hz=None if raw else 6.0,
              perfect_replay_nmae_percent={v: round(x["magnitude_of_difference"], 3)
-                                          for v, x in perfect.nmae_percent.items()})
+                                          for v, x in perfect.nmae_percent.items()},
+             perfect_replay_loads_error_at_peak_percent={
+                 k: round(errs[k]["error_at_peak_pct"], 3)
+                 for k in ("axial_force", "bending_moment", "torsional_moment")})
         for seed in seeds:
             plant = random_plant(seed).controller_settings()
 
