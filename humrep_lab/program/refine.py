@@ -388,14 +388,15 @@ def goals_met(metrics: dict) -> bool:
 
 
 def run_metrics(trial, mapping_T_R_MC: Array, desired: Desired, mp: MotionProgram,
-                run_t: Array, run_q: Array, m: Measurement) -> dict:
+                run_t: Array, run_q: Array, m: Measurement, verify_settings=None) -> dict:
     """The study's metrics of one run: nMAE (magnitude of the difference, %) per variable from
     the strict verification, its tempo error, the replay duration error (%) from the pass
     times, and the interface loads (nMAE, error at peak, error of the peak, %)."""
-    from humrep_lab.verify.verification import AchievedJoints, verify
+    from humrep_lab.verify.verification import AchievedJoints, VerifySettings, verify
     from humrep_lab.verify.verify_kinetics import verification_loads
 
-    res = verify(trial, AchievedJoints(run_t, run_q, mapping_T_R_MC, desired.T_EE_H))
+    res = verify(trial, AchievedJoints(run_t, run_q, mapping_T_R_MC, desired.T_EE_H),
+                 settings=verify_settings or VerifySettings())
     _, d_loads, a_loads, errs = verification_loads(res, desired.humerus_length)
     loads = {}
     for name in ("axial_force", "bending_moment", "torsional_moment"):
@@ -436,10 +437,12 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
            execute: Callable[[MotionProgram], tuple[Array, Array]],
            settings: RefineSettings = RefineSettings(),
            model: RobotModel | None = None,
-           on_iteration: Callable[[Iteration], None] | None = None) -> list[Iteration]:
+           on_iteration: Callable[[Iteration], None] | None = None,
+           verify_settings=None) -> list[Iteration]:
     """Iterate program → ``execute(program) -> (times, joints)`` → metrics → next program until
     every goal is met or ``settings.iterations`` refinements were made. ``execute`` is the only
-    view of the robot (a plant, the controller's joint stream)."""
+    view of the robot (a plant, the controller's joint stream); ``verify_settings`` those of
+    the verification that scores each run (e.g. the trial's trim, a known clock)."""
     model = model or m20ia()
     state = RefineState(min_segment_s=initial.settings.min_segment)
     out: list[Iteration] = []
@@ -449,7 +452,7 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
     for k in range(settings.iterations + 1):
         run_t, run_q = execute(mp)
         m = measure(desired, mp, run_t, run_q, s, model)
-        metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m)
+        metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, verify_settings)
         metrics["learned_min_segment_ms"] = round(state.min_segment_s * 1e3, 2)
         metrics["score"] = round(score(metrics), 4)
         it = Iteration(k, mp, run_t, run_q, metrics)

@@ -114,6 +114,9 @@ def run_refine(args: argparse.Namespace) -> int:
     trial, T_R_MC, desired, mp = load_inputs(Path(args.desired), Path(args.mapping),
                                              Path(args.program))
     settings = RefineSettings(iterations=args.iterations)
+    from humrep_lab.verify.verification import settings_for_trial
+
+    vsettings = settings_for_trial(Path(args.desired), trial)   # the trial's own trim
     rows: list[dict] = []
     if args.plant:
         from instruments.fanuc.controller_model import simulate
@@ -129,14 +132,15 @@ def run_refine(args: argparse.Namespace) -> int:
             _write_iteration(out, it.index, it.program, it.run_t, it.run_q, it.metrics)
             rows.append({"iteration": it.index, **it.metrics})
 
-        its = refine(trial, T_R_MC, desired, mp, execute, settings, on_iteration=keep)
+        its = refine(trial, T_R_MC, desired, mp, execute, settings, on_iteration=keep,
+                     verify_settings=vsettings)
         best = best_iteration(its)
         best_index, ok = best.index, goals_met(best.metrics)
         executed_on = f"plant {args.plant} (simulated controller)"
     else:
         run_t, run_q = read_joint_table(Path(args.achieved))
         m = measure(desired, mp, run_t, run_q, settings)
-        metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m)
+        metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, vsettings)
         metrics["score"] = round(score(metrics), 4)
         _write_iteration(out, 0, mp, run_t, run_q, metrics)
         rows.append({"iteration": 0, **metrics})

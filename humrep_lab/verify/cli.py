@@ -103,19 +103,16 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from humrep_lab.motion.activities import Activity, activity_of, parse_activity
-    from humrep_lab.motion.io import read_provenance, read_trajectory
+    from humrep_lab.motion.io import read_trajectory
     from humrep_lab.verify.metrics import GOAL_OF
     from humrep_lab.verify.signals import VARIABLES
-    from humrep_lab.verify.verification import trim_from_provenance, verify, write_verification
+    from humrep_lab.verify.verification import settings_for_trial, verify, write_verification
 
     settings = settings_from_args(args)
     desired_path = Path(args.desired)
     desired = read_trajectory(desired_path)
-    if settings.trim_frames is None and len(desired) > 1:
-        # trim exactly what the preparation widened the activity window by (and its ramps)
-        trim = trim_from_provenance(read_provenance(desired_path), desired.rate)
-        if trim is not None:
-            settings = dataclasses.replace(settings, trim_frames=trim)
+    # trim exactly what the preparation added around the activity (from its provenance)
+    settings = settings_for_trial(desired_path, desired, settings)
     if activity_of(desired) is Activity.GENERIC:        # e.g. UEK_015_JJ_free_01.parquet
         named = parse_activity(desired_path.name, strict=False)
         if named is not Activity.GENERIC:

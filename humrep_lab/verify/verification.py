@@ -24,9 +24,10 @@ that would fit best is measured anyway and reported as the *tempo error* (a repl
 fails, whatever its shape, :data:`TEMPO_GOAL_PERCENT`); a clock-drift fit is used only when the
 fitted rate lies within ``max_clock_drift`` (±0.05 %, a physical bound for crystal clocks).
 ``estimate_rate=True`` restores the old free rate fit. (4) The statistics window is the desired
-frames whose aligned time lies inside the achieved record, minus the activity's trimmed end frames
-(:data:`TRIM_FRAMES`). (5) Positions and orientations are taken relative to the desired first
-waypoint (``origin="desired"``; ``"own"`` is the paper's Eq 11, each relative to its own first
+frames whose aligned time lies inside the achieved record, minus the trimmed end frames: what the
+trial's preparation added (:func:`trim_from_provenance`, :func:`settings_for_trial`) or else the
+activity's (:data:`TRIM_FRAMES`). (5) Positions and orientations are taken relative to the desired
+first waypoint (``origin="desired"``; ``"own"`` is the paper's Eq 11, each relative to its own first
 waypoint), velocities and accelerations are differentiated on each signal's own clock
 (physical seconds: a robot running slow shows as a velocity error; ``derivative_clock="desired"``
 rescales the achieved derivatives by rate^k instead), everything is expressed in the initial
@@ -87,6 +88,19 @@ pad plus half the Gaussian window, or the ramp-up/slow-down frames. GENERIC as J
 smoothed like a jumping jack)."""
 
 _UNIFORM_RTOL = 1e-3
+
+
+def settings_for_trial(path: str | Path, desired: Trajectory,
+                       settings: VerifySettings | None = None) -> VerifySettings:
+    """``settings`` (default :class:`VerifySettings`) with the trim of the trial file ``path``'s
+    provenance (:func:`trim_from_provenance`) unless a trim is set already."""
+    from humrep_lab.motion.io import read_provenance
+
+    s = settings or VerifySettings()
+    if s.trim_frames is not None or len(desired) < 2:
+        return s
+    trim = trim_from_provenance(read_provenance(path), desired.rate)
+    return s if trim is None else dataclasses.replace(s, trim_frames=trim)
 
 
 def trim_from_provenance(provenance: Mapping | None, rate_hz: float) -> tuple[int, int] | None:
@@ -646,6 +660,7 @@ __all__ = [
     "VerificationError",
     "VerificationResult",
     "VerifySettings",
+    "settings_for_trial",
     "signals_frame",
     "summary",
     "trim_from_provenance",
