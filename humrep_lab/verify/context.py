@@ -67,7 +67,8 @@ def joint_summary(t: Array, q: Array, model: Any = None) -> dict[str, dict[str, 
     return out
 
 
-def _load(path: Path | None) -> dict | None:
+def load_json_object(path: Path | None) -> dict | None:
+    """The JSON object in ``path``, or None when absent, unreadable or not an object."""
     if path is None or not path.is_file():
         return None
     try:
@@ -79,7 +80,7 @@ def _load(path: Path | None) -> dict | None:
 
 def mapping_summary(path: Path | None) -> dict | None:
     """The figures of a ``<name>.mapping.json`` the report shows (None without one)."""
-    doc = _load(path)
+    doc = load_json_object(path)
     if doc is None:
         return None
     label = doc.get("toolframe_label")
@@ -94,7 +95,7 @@ def mapping_summary(path: Path | None) -> dict | None:
 
 def program_summary(path: Path | None) -> dict | None:
     """The figures of a ``NAME.program.json`` the report shows (None without one)."""
-    doc = _load(path)
+    doc = load_json_object(path)
     if doc is None:
         return None
     choice = doc.get("waypoint_choice")
@@ -135,4 +136,5 @@ def write_context(out_dir: str | Path, *, joints: tuple[Array, Array] | None = N
 
 
 __all__ = ["CONTEXT_FILE", "JOINTS_FILE", "find_program_json", "joint_summary",
+           "load_json_object",
            "mapping_summary", "program_summary", "write_context"]

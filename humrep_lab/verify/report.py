@@ -724,16 +724,9 @@ def _kinetics_table_html(trial: TrialData) -> str:
 def _context(directory: Path) -> dict | None:
     """``context.json`` of a verification folder (joints vs limits, mapping, program), or None
     when absent or unreadable (older folders)."""
-    from humrep_lab.verify.context import CONTEXT_FILE
+    from humrep_lab.verify.context import CONTEXT_FILE, load_json_object
 
-    path = directory / CONTEXT_FILE
-    if not path.is_file():
-        return None
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return doc if isinstance(doc, dict) else None
+    return load_json_object(directory / CONTEXT_FILE)
 
 
 def _joints_figure(directory: Path, context: dict | None, trial_name: str, path: Path
