@@ -1,8 +1,9 @@
 """The simulated lab: the instruments' simulators on one :class:`SimClock`, at fixed addresses.
 
 ``humrep sim lab`` runs it in the foreground; ``--sim`` on an instrument command means "this
-lab, on this machine". Today it holds the simulated controller (:mod:`instruments.fanuc.sim`);
-the simulated tracker goes into the ``tracker`` slot: ``tracker_factory(clock, robot)`` gets
+lab, on this machine". It holds the simulated controller (:mod:`instruments.fanuc.sim`), the
+simulated trigger box on a pseudo-terminal (:mod:`instruments.optotrak.sim_trigger`), and the
+simulated tracker in the ``tracker`` slot: ``tracker_factory(clock, robot)`` gets
 the lab clock and the controller's :class:`~instruments.simclock.RobotStateSource` (ground truth
 the tracker observes through its calibration chain) and returns an object with ``close()``.
 """
@@ -18,6 +19,7 @@ import numpy as np
 from instruments.fanuc.controller_model import ControllerSettings
 from instruments.fanuc.settings import SIM_LAB, FanucSettings
 from instruments.fanuc.sim import SimControllerServer, SimControllerSettings, SimFaults
+from instruments.optotrak.sim_trigger import SimulatedTriggerBox
 from instruments.simclock import RobotStateSource, SimClock
 
 
@@ -55,11 +57,13 @@ class SimLab:
         self.controller = SimControllerServer(sim_settings, plant=plant, clock=self.clock,
                                               faults=faults, clearance=clearance)
         self.tracker: Any = None
+        self.trigger: SimulatedTriggerBox | None = None
         try:
             if tracker_factory is not None:
                 self.tracker = tracker_factory(self.clock, self.controller.controller)
+            self.trigger = SimulatedTriggerBox()
         except BaseException:
-            self.controller.close()
+            self.close()
             raise
 
     def driver_settings(self) -> FanucSettings:
@@ -76,10 +80,14 @@ class SimLab:
             k: f"{h}:{p}" for k, (h, p) in self.controller.addresses().items()}}
         if self.tracker is not None and hasattr(self.tracker, "addresses"):
             out["tracker"] = self.tracker.addresses()
+        if self.trigger is not None:
+            out["trigger_box"] = {"port": self.trigger.port}
         return out
 
     def close(self) -> None:
         try:
+            if self.trigger is not None:
+                self.trigger.close()
             if self.tracker is not None and hasattr(self.tracker, "close"):
                 self.tracker.close()
         finally:

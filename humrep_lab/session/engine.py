@@ -112,7 +112,8 @@ class Instruments:
     extra: dict[str, Any] = field(default_factory=dict)  # e.g. the simulated lab for truth
 
     def close(self) -> None:
-        for dev in (self.trigger, self.tracker, self.controller):
+        """Close the drivers, then whatever else was opened with them (e.g. a simulated lab)."""
+        for dev in (self.trigger, self.tracker, self.controller, self.extra.get("lab")):
             if dev is not None:
                 with contextlib.suppress(Exception):  # closing must not mask why we stop
                     dev.close()

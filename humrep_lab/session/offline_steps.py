@@ -14,6 +14,7 @@ from typing import Any
 
 from humrep_lab.errors import HumrepError, InputFormatError
 from humrep_lab.session.engine import StepContext, StepOutcome
+from humrep_lab.session.errors import SessionError
 
 
 class StepFailed(HumrepError):
@@ -151,8 +152,19 @@ def _achieved_joints(ctx: StepContext) -> Path:
 
 
 def verify_step(ctx: StepContext) -> StepOutcome:
-    """Verify the achieved humerus against the desired (and the interface loads)."""
+    """Verify the achieved humerus against the desired (and the interface loads): from the
+    capture on its synchronized clocks when the robot ran (``run`` step), else the prediction."""
     import dataclasses
+
+    if ctx.has_step("run"):
+        from humrep_lab.session.lab_steps import _verify_capture
+
+        v = _verify_capture(ctx.output("run", "capture"), ctx.dir)
+        doc = json.loads((ctx.dir / "verification" / "verification.json").read_text())
+        return StepOutcome({"verification": "verification"},
+                           {"all_pass": v["all_pass"], "pass": doc["pass"],
+                            "nmae_percent": {k: m["magnitude_of_difference"]
+                                             for k, m in doc["nmae_percent"].items()}})
 
     from humrep_lab.motion.io import read_trajectory
     from humrep_lab.verify.cli import load_achieved
@@ -178,7 +190,12 @@ def report_step(ctx: StepContext) -> StepOutcome:
     """The trial's HTML report from its verification."""
     from humrep_lab.verify.report import trial_report
 
-    out = trial_report(ctx.output("verify", "verification"), ctx.dir / "report")
+    source = "refine" if ctx.has_step("refine") else "verify"
+    try:
+        vdir = ctx.output(source, "verification")
+    except SessionError:          # refinement skipped (goals already met): the verification
+        vdir = ctx.output("verify", "verification")
+    out = trial_report(vdir, ctx.dir / "report")
     return StepOutcome({"report": str(Path(out).relative_to(ctx.dir))}, {})
 
 

@@ -41,7 +41,7 @@ SESSION_KINDS = ("connect", "calibrate_frames", "digitize_humerus")
 TRIAL_KINDS = ("prepare", "map", "program", "predict", "upload", "run", "verify", "refine",
                "report")
 #: Kinds that move the robot: the engine asks for consent before each.
-MOVES_ROBOT = frozenset({"calibrate_frames", "run", "refine"})
+MOVES_ROBOT = frozenset({"calibrate_frames", "digitize_humerus", "run", "refine"})
 CONSENT_MODES = ("ask", "granted")
 
 

@@ -6,8 +6,8 @@ import pytest
 
 from instruments.optotrak.errors import TriggerBoxError, TriggerTimeout
 from instruments.optotrak.interface import TriggerBox
+from instruments.optotrak.sim_trigger import SimulatedTriggerBox as FakeTriggerBox
 from instruments.optotrak.trigger import SerialTriggerBox
-from tests.fakes.trigger_box import FakeTriggerBox
 
 pytestmark = pytest.mark.timeout(60)
 

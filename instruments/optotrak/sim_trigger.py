@@ -1,9 +1,11 @@
-"""A fake trigger box on the master side of a pseudo-terminal, speaking the line protocol of
-:mod:`instruments.optotrak.trigger` from a thread.
+"""The simulated trigger box: the master side of a pseudo-terminal speaking the line protocol
+of :mod:`instruments.optotrak.trigger` from a thread, so the real driver
+(:class:`~instruments.optotrak.trigger.SerialTriggerBox`) opens ``port`` as it would the box.
 
-Its microsecond counter is ``(time.monotonic() + offset_s) * 1e6``; each edge's true host time
-is kept in ``edges`` for tests. ``silent=True`` makes a box that reads but never answers;
-``reply_delay_s`` delays every answer (a slow USB link).
+Its microsecond counter is ``(time.monotonic() + offset_s) * 1e6`` (the offset is its ground
+truth); each edge's true host time is kept in ``edges`` for tests. Knobs for faults:
+``silent=True`` makes a box that reads but never answers; ``reply_delay_s`` delays every answer
+(a slow USB link).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import time
 import tty
 
 
-class FakeTriggerBox:
+class SimulatedTriggerBox:
     def __init__(self, *, offset_s: float = 1234.5, silent: bool = False,
                  reply_delay_s: float = 0.0, ident: str = "HUMREP-TRIGGER 1.0") -> None:
         self.master, self.slave = os.openpty()
@@ -31,7 +33,7 @@ class FakeTriggerBox:
         self.edges: list[tuple[int, float]] = []   # (seq, true host time of the edge)
         self.received: list[str] = []
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="fake-trigger-box", daemon=True)
+        self._thread = threading.Thread(target=self._run, name="sim-trigger-box", daemon=True)
         self._thread.start()
 
     def _us(self) -> int:

@@ -1,0 +1,507 @@
+"""Step handlers that use the instruments: connect, frame calibration, humerus digitizing,
+upload, run + capture, refinement; and how a session opens its instruments.
+
+``--sim`` opens the simulated lab in this process (:class:`instruments.simlab.SimLab`: the
+controller's FTP and HRMP servers on loopback ports, the simulated tracker on the lab clock, a
+plant drawn from the plausible range) and talks to it with the real driver. The lab's ground
+truth is used only to *report* errors against it (``truth_error_*``), never by an estimator.
+``--host H`` opens the real controller (``HUMREP_FANUC_*`` settings) and the tracker through
+the lab's OAPI library (``[optotrak]`` settings / ``HUMREP_OAPI_LIBRARY``).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from humrep_lab.errors import HumrepError, InputFormatError
+from humrep_lab.session.engine import Instruments, StepContext, StepOutcome
+from humrep_lab.session.errors import InstrumentFault
+from humrep_lab.session.offline_steps import StepFailed
+
+#: Tracker set-up of a capture: the hemisphere (and the probe when digitizing), 100 Hz.
+CAPTURE_RATE_HZ = 100.0
+
+
+# -- opening the instruments ------------------------------------------------------------------
+def open_instruments(*, sim: bool, host: str | None, store: Any = None,
+                     seed: int = 2020) -> Instruments:
+    """The controller, tracker and trigger box of the simulated lab (``sim``) or the real one
+    (``host``)."""
+    from instruments.fanuc.client import FanucController
+
+    if sim:
+        from instruments.fanuc.plant import draw_plant
+        from instruments.optotrak.sim import lab_tracker_factory
+        from instruments.optotrak.trigger import SerialTriggerBox
+        from instruments.simlab import SimLab, SimLabSettings
+
+        plant = draw_plant(np.random.default_rng(seed), seed)
+        lab = SimLab(SimLabSettings.on_free_ports(), plant=plant.controller_settings(),
+                     tracker_factory=lambda clock, robot: lab_tracker_factory(
+                         clock, robot, seed=seed + 1))
+        try:
+            ctrl = FanucController(lab.driver_settings())
+            trigger = SerialTriggerBox(lab.trigger.port)
+        except BaseException:
+            lab.close()
+            raise
+        return Instruments(controller=ctrl, tracker=lab.tracker, trigger=trigger,
+                           extra={"lab": lab, "plant": plant})
+    from instruments.fanuc.settings import FanucSettings
+    from instruments.optotrak.driver import open_lab_tracker
+
+    ctrl = FanucController(FanucSettings(host=host or "127.0.0.1").with_env())
+    try:
+        tracker = open_lab_tracker()
+    except BaseException:
+        ctrl.close()
+        raise
+    return Instruments(controller=ctrl, tracker=tracker)
+
+
+def instrument_status(instr: Instruments) -> tuple[tuple[str, str], ...]:
+    """One line per instrument for the status bar (asked, never assumed)."""
+    out = []
+    if instr.controller is not None:
+        try:
+            st = instr.controller.status()
+            where = f" {st.program}:{st.line}" if st.program else ""
+            err = f" {st.error_text}" if st.error_code else ""
+            out.append(("controller", f"{st.state.value}{where}{err}"))
+        except HumrepError as exc:
+            out.append(("controller", f"not answering ({exc})"))
+    mon = instr.extra.get("monitor")
+    if isinstance(mon, CaptureMonitor):
+        out.append(("tracker", mon.line()))
+    elif instr.tracker is not None:
+        out.append(("tracker", "connected"))
+    return tuple(out)
+
+
+# -- capture ------------------------------------------------------------------------------------
+@dataclass
+class CaptureMonitor:
+    """Live counts of a capture for the status bar (written by the acquisition threads)."""
+
+    frames: int = 0
+    visible: int = 0
+    markers: int = 0
+    t_first: float = float("nan")
+    t_last: float = float("nan")
+    samples: int = 0
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def line(self) -> str:
+        with self.lock:
+            span = self.t_last - self.t_first
+            rate = (self.frames - 1) / span if self.frames > 1 and span > 0 else 0.0
+            return (f"{rate:.0f} Hz, {self.visible}/{self.markers} markers visible, "
+                    f"{self.samples} joint samples")
+
+
+def _tracker_settings(lab: Any, digitizing: bool = False):
+    """The tracker's collection settings: the scene's bodies (simulated lab) or the lab's."""
+    from instruments.optotrak.interface import TrackerSettings
+
+    if lab is not None:
+        scene = lab.tracker.scene
+        return TrackerSettings(n_markers=scene.n_markers, frame_rate_hz=CAPTURE_RATE_HZ,
+                               rigid_bodies=scene.definitions())
+    from instruments.optotrak.driver import lab_tracker_settings
+
+    return lab_tracker_settings(CAPTURE_RATE_HZ)
+
+
+def _wait_idle(ctx: StepContext, ctrl: Any, name: str, timeout_s: float) -> Any:
+    """Poll STATUS until ``name`` has ended; an alarm suspends the step (a fault)."""
+    from instruments.fanuc.interface import ProgramState
+
+    end = time.monotonic() + timeout_s
+    started = False
+    while True:
+        ctx.check_abort()
+        st = ctrl.status()
+        if st.state is ProgramState.ALARM:
+            raise InstrumentFault("controller", f"{st.program or name} line {st.line}: "
+                                  f"{st.error_text or 'alarm'} (code {st.error_code})")
+        if st.state is ProgramState.ABORTED:
+            raise InstrumentFault("controller", f"{name} was aborted at line {st.line}")
+        if st.state in (ProgramState.RUNNING, ProgramState.PAUSED):
+            started = True
+        elif started or st.state is ProgramState.IDLE:
+            return st
+        if time.monotonic() > end:
+            raise InstrumentFault("controller", f"{name} still {st.state.value} after "
+                                                f"{timeout_s:.0f} s")
+        ctx.wait(0.02)
+
+
+def capture_run(ctx: StepContext, main: str, init: str, out: Path, *,
+                attachments: dict[str, bytes], expected_s: float) -> dict[str, Any]:
+    """Run ``init`` (to the start pose), then ``main`` while the tracker and the joint stream are
+    recorded into ``out`` (MCAP) with a trigger edge at the start; returns the capture's counts.
+    Finalizers stop the tracker, close the stream and finish the file whatever happens."""
+    from humrep_lab.recording.schemas import SessionEvent, SyncEdge
+    from humrep_lab.recording.writer import Recorder
+
+    instr = ctx.instruments
+    ctrl, tracker, trigger = instr.controller, instr.tracker, instr.trigger
+    lab = instr.extra.get("lab")
+    ctrl.run(init, confirm=True)           # consent was given for this step by the engine
+    _wait_idle(ctx, ctrl, init, 60.0)
+    mon = CaptureMonitor()
+    instr.extra["monitor"] = mon
+    stop = threading.Event()
+    errors: list[BaseException] = []
+    with Recorder(out, session={"session": str(ctx.store.root), "step": ctx.spec.name}) as rec:
+        for name, data in attachments.items():
+            rec.attach(name, data, "application/octet-stream")
+        stream = ctrl.open_joint_stream()
+        tracker.configure(_tracker_settings(lab))
+        tracker.start()
+
+        def joints() -> None:
+            try:
+                while not stop.is_set():
+                    page = stream.read(0.1)
+                    if len(page):
+                        rec.record(page)
+                        with mon.lock:
+                            mon.samples += len(page)
+            except BaseException as exc:  # reported by the step below
+                errors.append(exc)
+
+        def frames() -> None:
+            try:
+                while not stop.is_set():
+                    for fr in tracker.get_frames(0.1):
+                        rec.record(fr)
+                        with mon.lock:
+                            mon.frames += 1
+                            mon.markers = len(fr.markers_m)
+                            mon.visible = int(np.isfinite(fr.markers_m[:, 0]).sum())
+                            mon.t_first = fr.t_host_s if mon.frames == 1 else mon.t_first
+                            mon.t_last = fr.t_host_s
+            except BaseException as exc:
+                errors.append(exc)
+
+        threads = [threading.Thread(target=joints, name="capture-joints", daemon=True),
+                   threading.Thread(target=frames, name="capture-tracker", daemon=True)]
+        for t in threads:
+            t.start()
+        try:
+            ctx.wait(0.3)                         # a rest before the motion (sync, baseline)
+            trigger.arm()
+            edge = trigger.fire()
+            rec.record(SyncEdge("trigger_box", edge.sequence, edge.t_host_s))
+            rec.record(SessionEvent("program_started", time.monotonic(), main))
+            ctrl.run(main, confirm=True)
+            _wait_idle(ctx, ctrl, main, 3 * expected_s + 30.0)
+            rec.record(SessionEvent("program_ended", time.monotonic(), main))
+            ctx.wait(0.3)
+            if errors:
+                raise InstrumentFault("capture", f"acquisition stopped: {errors[0]}")
+        except BaseException as exc:
+            rec.record(SessionEvent("operator_abort" if "abort" in str(exc).lower()
+                                    else "alarm", time.monotonic(), str(exc)))
+            raise
+        finally:
+            stop.set()
+            for t in threads:
+                t.join(5.0)
+            stream.close()
+            tracker.stop()
+            instr.extra.pop("monitor", None)
+        counters = rec.counters()
+    if counters.dropped:
+        raise InstrumentFault("recorder", f"{counters.dropped} records dropped (queue full)")
+    return {"tracker_frames": mon.frames, "joint_samples": mon.samples,
+            "dropped": counters.dropped}
+
+
+# -- steps --------------------------------------------------------------------------------------
+def connect_step(ctx: StepContext) -> StepOutcome:
+    """Ask each instrument for its state (never assumed) and record what answered."""
+    instr = ctx.instruments
+    if instr.controller is None or instr.tracker is None:
+        raise InstrumentFault("lab", "controller or tracker not opened")
+    st = instr.controller.status()
+    lab = instr.extra.get("lab")
+    tracker_settings = _tracker_settings(lab)
+    instr.tracker.configure(tracker_settings)
+    doc = {"controller": {"state": st.state.value, "program": st.program,
+                          "error_code": st.error_code, "error_text": st.error_text},
+           "tracker": {"markers": tracker_settings.n_markers,
+                       "bodies": [b.name for b in tracker_settings.rigid_bodies]},
+           "lab": "simulated" if lab is not None else "real"}
+    if lab is not None:
+        doc["simulated"] = {"addresses": lab.addresses(),
+                            "plant": "drawn from the plausible range (its constants are the "
+                                     "plant's own; nothing that plans or corrects reads them)"}
+    (ctx.dir / "instruments.json").write_text(json.dumps(doc, indent=2), encoding="utf-8")
+    return StepOutcome({"instruments": "instruments.json"},
+                       {"controller": st.state.value, "markers": tracker_settings.n_markers})
+
+
+def calibrate_frames_step(ctx: StepContext) -> StepOutcome:
+    """Identify T_R_OT and T_EE_HS: the automatic plan runs on the robot while the tracker
+    captures. Rejected by the thresholds → the step fails with the reasons."""
+    from humrep_lab.calibration.frames import frame_errors
+    from humrep_lab.calibration.results import calibrate_frames_live
+    from humrep_lab.fileio import write_json
+
+    instr = ctx.instruments
+    lab = instr.extra.get("lab")
+    res, report = calibrate_frames_live(instr.controller, instr.tracker, ctx.dir, confirm=True,
+                                        tracker_settings=_tracker_settings(lab))
+    summary = {"accepted": bool(res.accepted), "rms_mm": report.get("rms_mm"),
+               "sigma": report.get("sigma_summary")}
+    if lab is not None:   # error against the simulator's truth, computed outside the estimator
+        truth = lab.tracker.truth.scene
+        ez, ex = frame_errors(res.T_R_OT, truth.T_R_OT), frame_errors(res.T_EE_HS,
+                                                                      truth.T_EE_HS)
+        summary["truth_error_mm"] = {"T_R_OT": ez[0] * 1e3, "T_EE_HS": ex[0] * 1e3}
+        summary["truth_error_deg"] = {"T_R_OT": float(np.degrees(ez[1])),
+                                      "T_EE_HS": float(np.degrees(ex[1]))}
+        write_json(ctx.dir / "truth_error.json", summary)
+    if not res.accepted:
+        raise StepFailed("frame calibration rejected: " + "; ".join(res.reasons))
+    return StepOutcome({"frames": "frames.json", "capture": "capture.parquet",
+                        "hemisphere_toolframe": "hemisphere_toolframe.csv"}, summary)
+
+
+def _frames_of(ctx: StepContext) -> dict[str, np.ndarray]:
+    doc = json.loads(ctx.output("calibrate_frames", "frames", trial_level=False).read_text())
+    return {k: np.asarray(doc[k], dtype=float) for k in ("T_R_OT", "T_EE_HS")}
+
+
+def move_to(ctx: StepContext, q_urdf: np.ndarray, name: str, speed_percent: int = 10) -> None:
+    """A joint move (FINE, ``speed_percent``) to ``q_urdf`` as its own small program: written,
+    validated, uploaded (read back), run and waited for."""
+    from humrep_lab.robot.conventions import urdf_to_fanuc
+    from instruments.fanuc.ls import save_ls
+    from instruments.fanuc.tp import Instruction, JointPosition, Motion, TPProgram
+
+    j = np.degrees(urdf_to_fanuc(np.asarray(q_urdf, dtype=float)))
+    prog = TPProgram(name=name, comment="move to a pose",
+                     body=(Instruction("UTOOL_NUM=1"), Instruction("UFRAME_NUM=0"),
+                           Motion("J", 1, float(speed_percent), "%", None)),
+                     positions={1: JointPosition(index=1, joints_deg=tuple(
+                         float(v) for v in np.round(j, 6)), uframe=0, utool=1)})
+    path = save_ls(prog, ctx.dir / f"{name}.LS")
+    ctrl = ctx.instruments.controller
+    if not ctrl.upload(path).verified:
+        raise InstrumentFault("controller", f"{name}: read-back differs; nothing run")
+    ctrl.run(name, confirm=True)
+    _wait_idle(ctx, ctrl, name, 120.0)
+
+
+def _hemisphere_pose(ctx: StepContext) -> np.ndarray:
+    """The hemisphere's tracked pose while the robot rests (mean of a short capture)."""
+    from humrep_lab.geometry import average_rotations, make_pose
+
+    tracker = ctx.instruments.tracker
+    tracker.configure(_tracker_settings(ctx.instruments.extra.get("lab")))
+    tracker.start()
+    poses = []
+    try:
+        end = time.monotonic() + 10.0
+        while len(poses) < 20 and time.monotonic() < end:
+            ctx.check_abort()
+            for fr in tracker.get_frames(0.2):
+                b = fr.bodies.get("hemisphere")
+                if b is not None and np.isfinite(b.T_OT_body).all():
+                    poses.append(np.asarray(b.T_OT_body))
+    finally:
+        tracker.stop()
+    if len(poses) < 5:
+        raise InstrumentFault("tracker", "the hemisphere is not visible (fewer than 5 frames "
+                                         "in 10 s): check the line of sight")
+    P = np.stack(poses)
+    return make_pose(average_rotations(P[:, :3, :3]), P[:, :3, 3].mean(axis=0))
+
+
+def digitize_humerus_step(ctx: StepContext) -> StepOutcome:
+    """Digitize the humeral head and epicondyles; fit the GH centre and the ISB humerus frame;
+    the tool frame T_EE_H = T_EE_HS · T_HS_H. In the simulated lab the probe tips are
+    synthesized around the simulator's bone (the simulated operator), expressed in the tracker
+    frame with the hemisphere's *measured* pose; the estimator sees only those points."""
+    from humrep_lab.calibration.humerus import calibrate_humerus, to_hemisphere, write_points
+    from humrep_lab.calibration.plan import PlanSettings
+    from humrep_lab.fileio import write_json
+    from humrep_lab.motion.formats.seed import write_tool_frames
+
+    lab = ctx.instruments.extra.get("lab")
+    frames = _frames_of(ctx) if ctx.has_step("calibrate_frames") else None
+    move_to(ctx, np.radians(PlanSettings().home_deg), "HUMREP_DIGITIZE")  # facing the tracker
+    T_OT_HS = _hemisphere_pose(ctx)
+    if lab is None:
+        raise InputFormatError("live digitizing with the probe at the robot is not available "
+                               "in this version; digitize with `humrep calibrate humerus` and "
+                               "map with its tool frame", field="protocol.session_steps")
+    from humrep_lab.calibration.simcapture import default_humerus, simulate_digitizing
+
+    bone = default_humerus()
+    labels, tips_OT = simulate_digitizing(bone, np.random.default_rng(7), T_OT_HS=T_OT_HS)
+    pts = to_hemisphere(tips_OT, T_OT_HS)
+    lab_arr = np.asarray(labels)
+    write_points(ctx.dir / "points.csv", labels, tips_OT,
+                 np.repeat(T_OT_HS[None], len(tips_OT), axis=0))
+    res = calibrate_humerus(pts[lab_arr == "head"], pts[lab_arr == "medial"],
+                            pts[lab_arr == "lateral"],
+                            T_EE_HS=None if frames is None else frames["T_EE_HS"])
+    doc = {"kind": "humerus calibration", **res.to_dict()}
+    from humrep_lab.calibration.frames import frame_errors
+
+    e = frame_errors(res.T_HS_H, bone.T_HS_H)      # against the simulator's truth, outside
+    doc["truth_error_mm"], doc["truth_error_deg"] = e[0] * 1e3, float(np.degrees(e[1]))
+    write_json(ctx.dir / "humerus.json", doc)
+    if res.T_EE_H is None:
+        raise StepFailed("the humerus tool frame needs the frame calibration (T_EE_HS)")
+    write_tool_frames(ctx.dir / "toolframe.csv", res.T_EE_H[None])
+    if not res.accepted:
+        raise StepFailed("humerus digitizing rejected: " + "; ".join(res.reasons))
+    return StepOutcome({"humerus": "humerus.json", "toolframe": "toolframe.csv",
+                        "points": "points.csv"},
+                       {"head_radius_mm": res.head.radius * 1e3, "head_rms_mm":
+                        res.head.rms * 1e3, "truth_error_mm": doc["truth_error_mm"],
+                        "truth_error_deg": doc["truth_error_deg"]})
+
+
+def upload_step(ctx: StepContext) -> StepOutcome:
+    """Upload the INIT and replay programs (validated first; read back and compared)."""
+    ctrl = ctx.instruments.controller
+    init = ctrl.upload(ctx.output("program", "init"))
+    main = ctrl.upload(ctx.output("program", "program"))
+    for up in (init, main):
+        if not up.verified:
+            raise InstrumentFault("controller", f"{up.name}: read-back differs from what was "
+                                                "sent; nothing will run")
+    return StepOutcome({}, {"uploaded": [init.name, main.name], "device": main.device})
+
+
+def _attachments(ctx: StepContext, program: Path, init: Path) -> dict[str, bytes]:
+    """What makes a capture self-describing: the desired trial, mapping, calibration, programs."""
+    from humrep_lab.geometry import inv
+
+    mapping_path = ctx.output("map", "mapping")
+    mapping = json.loads(mapping_path.read_text())
+    trial = ctx.output("prepare", "trajectory")
+    att = {f"trial{trial.suffix}": trial.read_bytes(), "mapping.json": mapping_path.read_bytes(),
+           program.name: program.read_bytes(), init.name: init.read_bytes()}
+    if ctx.has_step("calibrate_frames"):
+        fr = _frames_of(ctx)
+        T_EE_H = np.asarray(mapping["T_EE_H"], dtype=float)
+        att["calibration.json"] = json.dumps({
+            "T_R_OT": fr["T_R_OT"].tolist(),
+            "T_HS_H": (inv(fr["T_EE_HS"]) @ T_EE_H).tolist(),
+            "source": "calibrate_frames (T_HS_H = inv(T_EE_HS) · the mapped T_EE_H)"}).encode()
+    return att
+
+
+def run_step(ctx: StepContext) -> StepOutcome:
+    """Replay the uploaded program while recording; ``capture.mcap`` and the controller's
+    joint stream as ``joints.parquet`` (t on the controller clock, from the program start)."""
+    from humrep_lab.motion.formats.seed import write_joint_table
+    from humrep_lab.recording.reader import read_capture
+
+    program, init = ctx.output("program", "program"), ctx.output("program", "init")
+    meta = json.loads(ctx.output("map", "mapping").read_text())
+    counts = capture_run(ctx, program.stem, init.stem, ctx.dir / "capture.mcap",
+                         attachments=_attachments(ctx, program, init),
+                         expected_s=float(meta.get("duration_s", 10.0)))
+    cap = read_capture(ctx.dir / "capture.mcap")
+    t, q = cap.joints.t_controller_s, cap.joints.q
+    write_joint_table(ctx.dir / "joints.parquet", t - t[0], q)
+    return StepOutcome({"capture": "capture.mcap", "joints": "joints.parquet"}, counts)
+
+
+def _verify_capture(capture: Path, out: Path, report: bool = False) -> dict[str, Any]:
+    """Verification from the capture alone, on the synchronized clocks (the replay path)."""
+    from humrep_lab.recording.reader import read_capture
+    from humrep_lab.recording.replay import derive
+
+    doc, result, _sync = derive(read_capture(capture), out, name=capture.name, report=report)
+    return {"all_pass": bool(result.all_passed), "doc": doc}
+
+
+def refine_step(ctx: StepContext) -> StepOutcome:
+    """Correct segment times and waypoints from the robot's own runs (iterative learning): each
+    iteration is uploaded under its own name, run while recording, and measured from the
+    controller's joint stream; stops when the study's goals are met or after ``iterations``
+    (``[settings.refine]``, default 2). Skipped when the last verification met every goal."""
+    import dataclasses
+
+    from humrep_lab.fileio import write_json
+    from humrep_lab.program.motion_program import to_tp
+    from humrep_lab.program.refine import RefineSettings, best_iteration, goals_met, refine
+    from humrep_lab.program.refine_cli import load_inputs
+    from humrep_lab.recording.reader import read_capture
+    from instruments.fanuc.ls import program_name, save_ls
+
+    if ctx.has_step("verify"):
+        _, rec = ctx.store.completed(next(s for s in ctx._engine.steps[: ctx.spec.index - 1]
+                                          if s.kind == "verify"
+                                          and s.trial == ctx.spec.trial
+                                          and s.repetition == ctx.spec.repetition))
+        if rec.summary.get("all_pass"):
+            return StepOutcome({}, {"refined": False, "reason": "every goal already met"})
+    mapping = ctx.output("map", "mapping")
+    trial, T_R_MC, desired, mp = load_inputs(ctx.output("prepare", "trajectory"), mapping,
+                                             ctx.output("program", "program"))
+    n = int(ctx.settings.get("iterations", 2))
+    expected = float(desired.times[-1] - desired.times[0])
+    counter = {"k": 0}
+    base = mp.name
+
+    def execute(p):
+        k = counter["k"]
+        counter["k"] += 1
+        ctx.check_abort()
+        p = dataclasses.replace(p, name=program_name(f"{base}_R{k}", max_length=30))
+        d = ctx.dir / f"iter_{k:02d}"
+        d.mkdir(parents=True, exist_ok=True)
+        main, init = to_tp(p)
+        init_path = save_ls(init, d)
+        main_path = save_ls(main, d, init=init)
+        for path in (init_path, main_path):
+            if not ctx.instruments.controller.upload(path).verified:
+                raise InstrumentFault("controller", f"{path.name}: read-back differs")
+        ctx.message(f"refinement run {k}: {main.name}")
+        capture_run(ctx, main.name, init.name, d / "capture.mcap",
+                    attachments=_attachments(ctx, main_path, init_path), expected_s=expected)
+        cap = read_capture(d / "capture.mcap")
+        t = cap.joints.t_controller_s
+        return t - t[0], cap.joints.q
+
+    rows = []
+
+    def keep(it):
+        write_json(ctx.dir / f"iter_{it.index:02d}" / "metrics.json", it.metrics)
+        rows.append({"iteration": it.index, **{k: it.metrics[k] for k in (
+            "nmae_percent", "duration_error_percent", "score") if k in it.metrics}})
+        ctx.progress(it.index + 1, n + 1, "refinement iterations")
+
+    its = refine(trial, T_R_MC, desired, mp, execute, RefineSettings(iterations=n),
+                 on_iteration=keep)
+    best = best_iteration(its)
+    bdir = f"iter_{best.index:02d}"
+    v = _verify_capture(ctx.dir / bdir / "capture.mcap", ctx.dir / bdir / "replay")
+    write_json(ctx.dir / "refine.json", {"iterations": rows, "best_iteration": best.index,
+                                         "goals_met": goals_met(best.metrics)})
+    return StepOutcome({"capture": f"{bdir}/capture.mcap", "refine": "refine.json",
+                        "verification": f"{bdir}/replay/verification"},
+                       {"iterations": rows, "best_iteration": best.index,
+                        "goals_met": goals_met(best.metrics), "all_pass": v["all_pass"]})
+
+
+HANDLERS = {"connect": connect_step, "calibrate_frames": calibrate_frames_step,
+            "digitize_humerus": digitize_humerus_step, "upload": upload_step, "run": run_step,
+            "refine": refine_step}
