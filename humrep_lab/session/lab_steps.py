@@ -253,14 +253,25 @@ def connect_step(ctx: StepContext) -> StepOutcome:
 def calibrate_frames_step(ctx: StepContext) -> StepOutcome:
     """Identify T_R_OT and T_EE_HS: the automatic plan runs on the robot while the tracker
     captures. Rejected by the thresholds → the step fails with the reasons."""
+    import dataclasses
+
     from humrep_lab.calibration.frames import frame_errors
+    from humrep_lab.calibration.plan import PlanSettings, make_plan
     from humrep_lab.calibration.results import calibrate_frames_live
     from humrep_lab.fileio import write_json
 
     instr = ctx.instruments
     lab = instr.extra.get("lab")
+    known = {f.name for f in dataclasses.fields(PlanSettings)}
+    unknown = sorted(set(ctx.settings) - known)
+    if unknown:
+        raise InputFormatError(f"unknown key(s) {', '.join(unknown)}",
+                               field="settings.calibrate_frames",
+                               expected=f"PlanSettings fields ({', '.join(sorted(known))})")
+    plan = make_plan(PlanSettings(**{k: (tuple(v) if isinstance(v, list) else v)
+                                     for k, v in ctx.settings.items()}))
     res, report = calibrate_frames_live(instr.controller, instr.tracker, ctx.dir, confirm=True,
-                                        tracker_settings=_tracker_settings(lab))
+                                        tracker_settings=_tracker_settings(lab), plan=plan)
     summary = {"accepted": bool(res.accepted), "rms_mm": report.get("rms_mm"),
                "sigma": report.get("sigma_summary")}
     if lab is not None:   # error against the simulator's truth, computed outside the estimator
@@ -410,17 +421,30 @@ def run_step(ctx: StepContext) -> StepOutcome:
     """Replay the uploaded program while recording; ``capture.mcap`` and the controller's
     joint stream as ``joints.parquet`` (t on the controller clock, from the program start)."""
     from humrep_lab.motion.formats.seed import write_joint_table
-    from humrep_lab.recording.reader import read_capture
 
     program, init = ctx.output("program", "program"), ctx.output("program", "init")
     meta = json.loads(ctx.output("map", "mapping").read_text())
     counts = capture_run(ctx, program.stem, init.stem, ctx.dir / "capture.mcap",
                          attachments=_attachments(ctx, program, init),
                          expected_s=float(meta.get("duration_s", 10.0)))
-    cap = read_capture(ctx.dir / "capture.mcap")
-    t, q = cap.joints.t_controller_s, cap.joints.q
-    write_joint_table(ctx.dir / "joints.parquet", t - t[0], q)
+    t, q = program_joints(ctx.dir / "capture.mcap")
+    write_joint_table(ctx.dir / "joints.parquet", t, q)
     return StepOutcome({"capture": "capture.mcap", "joints": "joints.parquet"}, counts)
+
+
+def program_joints(capture: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The controller's joint stream while the replay ran (from its ``program_started`` event,
+    host clock, to the end), times on the controller clock from that start (s, rad URDF)."""
+    from humrep_lab.recording.reader import read_capture
+
+    cap = read_capture(capture)
+    j = cap.joints
+    starts = [e.t_host_s for e in cap.events if e.kind == "program_started"]
+    keep = j.t_host_s >= (starts[0] - 0.02 if starts else -np.inf)
+    if keep.sum() < 3:
+        raise InstrumentFault("controller", f"{capture.name}: no joint samples after the start")
+    t = j.t_controller_s[keep]
+    return t - t[0], j.q[keep]
 
 
 def _verify_capture(capture: Path, out: Path, report: bool = False) -> dict[str, Any]:
@@ -443,7 +467,6 @@ def refine_step(ctx: StepContext) -> StepOutcome:
     from humrep_lab.program.motion_program import to_tp
     from humrep_lab.program.refine import RefineSettings, best_iteration, goals_met, refine
     from humrep_lab.program.refine_cli import load_inputs
-    from humrep_lab.recording.reader import read_capture
     from instruments.fanuc.ls import program_name, save_ls
 
     if ctx.has_step("verify"):
@@ -477,9 +500,7 @@ def refine_step(ctx: StepContext) -> StepOutcome:
         ctx.message(f"refinement run {k}: {main.name}")
         capture_run(ctx, main.name, init.name, d / "capture.mcap",
                     attachments=_attachments(ctx, main_path, init_path), expected_s=expected)
-        cap = read_capture(d / "capture.mcap")
-        t = cap.joints.t_controller_s
-        return t - t[0], cap.joints.q
+        return program_joints(d / "capture.mcap")
 
     rows = []
 
