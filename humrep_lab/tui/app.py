@@ -99,7 +99,8 @@ class OperatorApp(App):
         for row in self.view.steps:
             table.add_row(row.name, row.status, key=row.name)
         self.sub_title = Path(self.view.session).name
-        self.set_interval(self.refresh_s, self.model.refresh_instruments)
+        if self.model.instrument_status is not None:
+            self.set_interval(self.refresh_s, self._refresh_instruments)
         self.watch_view(self.view)
 
     # -- engine → screen ------------------------------------------------------------------
@@ -143,6 +144,12 @@ class OperatorApp(App):
         log = self.query_one("#log", Log)
         if len(view.log) > log.line_count:
             log.write_lines(view.log[log.line_count:])
+
+    @work(thread=True, exclusive=True, exit_on_error=False, group="status")
+    def _refresh_instruments(self) -> None:
+        """Ask the instruments for their state off the UI thread (a slow link never freezes
+        the screen); the answer arrives as a new view."""
+        self.model.refresh_instruments()
 
     # -- consent --------------------------------------------------------------------------
     def _request_consent(self, prompt: str) -> None:
