@@ -15,6 +15,11 @@ if TYPE_CHECKING:
     import numpy as np
 
 _tolerance = number(float, minimum=0, what="a tolerance >= 0")
+_factor = number(float, minimum=1, what="a slow-down factor >= 1 or 'auto'")
+
+
+def _slow_down(text: str) -> float | str:
+    return "auto" if text.strip().lower() == "auto" else _factor(text)
 
 
 def _toolframes(args: argparse.Namespace, humerus_length: float
@@ -55,6 +60,18 @@ def _progress(label: str):
     return show
 
 
+def _cell_settings(args: argparse.Namespace, traj):
+    """Mapping settings with the cell of ``--cell`` (default cell without), and the
+    trial's specimen (activity's elbow angle, trial's humerus length)."""
+    from humrep_lab.cell.cell import load_cell
+    from humrep_lab.cell.specimen import specimen_for_trajectory
+    from humrep_lab.mapping.optimize import MappingSettings
+
+    if getattr(args, "cell", None):
+        return MappingSettings(cell=load_cell(args.cell)), specimen_for_trajectory(traj)
+    return MappingSettings(), specimen_for_trajectory(traj)
+
+
 def _map(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -70,16 +87,40 @@ def _map(args: argparse.Namespace) -> int:
     T_EE_H, labels = _toolframes(args, traj.humerus_length_or_default)
     warm = read_warm_start(args.warm_start) if args.warm_start else None
     notify_if_compiling()
-    sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels, warm_start=warm,
-                           progress=_progress("mapping"))
+    settings, specimen = _cell_settings(args, traj)
+    kwargs = {"warm_start": warm, "progress": _progress("mapping"), "settings": settings,
+              "specimen": specimen}
+    slow = None
+    if args.slow_down is None:
+        sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels, **kwargs)
+    else:
+        from humrep_lab.mapping.sweep import map_slowed
+
+        factor, sweep = map_slowed(traj.times, traj.T_lab_humerus, T_EE_H, labels,
+                                   args.slow_down, **kwargs)
+        slow = {"requested": args.slow_down, "factor": factor,
+                "note": "time stretched by the factor: joint speeds scale by 1/F, humerus "
+                        "accelerations and inertial (interface) loads by 1/F^2"}
+        traj = traj.replace(times=sweep.chosen.times)
     if args.pos_tol_mm or args.rot_tol_deg:
         shaved = apply_tolerance(sweep.chosen, traj.T_lab_humerus, pos_tol_mm=args.pos_tol_mm,
                                  rot_tol_deg=args.rot_tol_deg)
         results = list(sweep.results)
         results[sweep.best] = shaved
         sweep = SweepResult(results=tuple(results), labels=sweep.labels, best=sweep.best)
-    report = write_outputs(sweep, path, args.out, humerus_length=traj.humerus_length)
+    from humrep_lab.motion.glitches import detect_glitches
+
+    glitches = detect_glitches(traj)
+    report = write_outputs(sweep, path, args.out, humerus_length=traj.humerus_length,
+                           specimen=specimen,
+                           extra={"glitches": glitches.as_dict(), "slow_down": slow})
     r = sweep.chosen
+    if args.plot and r.scene is not None and np.isfinite(r.q).all():
+        from humrep_lab.cell.plot import plot_frame
+
+        k = max(r.clearance_frame, 0)
+        plot_frame(r.scene, r.q[k], args.plot,
+                   title=f"{path.name}: frame {k} (t = {r.times[k]:.3f} s), {labels[sweep.best]}")
     line = {k: report[k] for k in ("file", "frames")}
     line.update({
         "seconds": round(sum(x.seconds for x in sweep.results), 4),
@@ -96,6 +137,16 @@ def _map(args: argparse.Namespace) -> int:
               f"{int(sweep.feasible.sum())}/{len(labels)} tool frames feasible")
         print("  peak speed / limit: " + ", ".join(
             f"J{j + 1} {u:.0%}" for j, u in enumerate(r.peak_utilisation)))
+        if slow is not None:
+            F = slow["factor"]
+            print(f"  slowed down {F:.3f}x: accelerations and inertial loads x {1 / F ** 2:.3f}"
+                  if F == F else "  no slow-down makes this trial feasible (not speed-limited)")
+        for msg in glitches.describe():
+            print(f"  data: {msg} (humrep motion convert --despike repairs glitches)")
+        c = report["clearance"]
+        if c is not None and c["frame"] is not None:
+            print(f"  minimum clearance {c['min_m'] * 1000:.0f} mm (margin "
+                  f"{c['margin_m'] * 1000:.0f} mm): {c['pair']} at t = {c['time_s']:.3f} s")
         if not r.feasible and np.isfinite(r.min_slowdown):     # NaN: unreachable frames
             print(f"  smallest uniform slow-down that fits the speed limits: {r.min_slowdown:.2f}×")
         print(f"  wrote {', '.join(report['outputs'])} in {args.out}")
@@ -106,11 +157,14 @@ def _map(args: argparse.Namespace) -> int:
 
 def _library(args: argparse.Namespace) -> int:
     from humrep_lab.kernels import notify_if_compiling
-    from humrep_lab.mapping.library import map_library
+    from humrep_lab.mapping.library import Preparation, map_library
 
     notify_if_compiling()
+    prep = Preparation(window=args.window, start_s=args.start, end_s=args.end,
+                       despike=args.despike, remove_progression=args.remove_progression,
+                       rate_hz=args.rate)
     report = map_library(Path(args.trials), Path(args.out), n_toolframes=args.toolframes,
-                         jobs=args.jobs, side=args.side)
+                         jobs=args.jobs, side=args.side, prep=prep, cell_path=args.cell)
     s = report["summary"]
     print(json.dumps(s))
     # 0: every trial mapped and feasible with some tool frame; 1: otherwise (reports written)
@@ -135,6 +189,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rot-tol-deg", type=_tolerance, default=0.0, metavar="DEG",
                    help="humerus orientation tolerance for the same")
     p.add_argument("--json", action="store_true", help="last stdout line: one JSON summary")
+    p.add_argument("--slow-down", type=_slow_down, default=None, metavar="F|auto",
+                   help="stretch time by F, or 'auto': the smallest factor over the whole "
+                        "tool-frame sweep (accelerations and loads scale by 1/F^2)")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="picture of robot, specimen and cell at the chosen mapping's frame of "
+                        "minimum clearance (.png/.pdf/.svg)")
+    p.add_argument("--cell", metavar="CELL.toml",
+                   help="the robot cell (floor, pedestal, keep-out boxes, margin); default: "
+                        "floor-mounted robot, floor in base_link's plane, 50 mm margin")
     p.set_defaults(func=_map)
 
     lib = sub.add_parser("library", help="batch work over a folder of trials")
@@ -146,6 +209,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     lm.add_argument("--jobs", type=int, default=0, metavar="N",
                     help="worker processes (default: all cores)")
     lm.add_argument("--side", choices=("right", "left"), default=None)
+    lm.add_argument("--window", action="store_true",
+                    help="map each trial's activity window (as motion convert does)")
+    lm.add_argument("--start", type=float, default=None, metavar="S", help="window start (s)")
+    lm.add_argument("--end", type=float, default=None, metavar="S", help="window end (s)")
+    lm.add_argument("--despike", action="store_true", help="repair glitches first")
+    lm.add_argument("--remove-progression", action="store_true",
+                    help="remove the forward progression (overground running)")
+    lm.add_argument("--rate", type=float, default=None, metavar="HZ", help="resample to HZ")
+    lm.add_argument("--cell", metavar="CELL.toml", default=None, help="the robot cell")
     lm.set_defaults(func=_library)
 
 
