@@ -43,7 +43,29 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replay_session(args: argparse.Namespace) -> int:
+    from humrep_lab.session.replay import replay_session
+
+    out = Path(args.out) if args.out else Path(args.capture) / "replay"
+    doc = replay_session(args.capture, out)
+    if args.json:
+        print(json.dumps(doc, allow_nan=False))
+    else:
+        for st in doc["steps"]:
+            worst = max(st["compared"].values(), default=0.0)
+            detail = (f"largest relative difference {worst:.1e}" if st["compared"]
+                      else st["note"])
+            print(f"  {st['status']:9s} {st['step']}: {detail}")
+        verdict = ("every re-derived result equals the stored one" if not doc["different"]
+                   else "DIFFERENT: " + ", ".join(doc["different"]))
+        print(f"{args.capture}: {len(doc['rederived'])} steps re-derived from the raw files; "
+              f"{verdict} (rtol {doc['rtol']:g}); wrote {out / 'replay.json'}")
+    return 0 if not doc["different"] else 1
+
+
 def _replay(args: argparse.Namespace) -> int:
+    if (Path(args.capture) / "session.toml").is_file():
+        return _replay_session(args)
     from humrep_lab.recording.replay import replay
 
     out = Path(args.out) if args.out else Path(args.capture).with_suffix("")
@@ -81,10 +103,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     i.set_defaults(func=_info)
 
     p = sub.add_parser("replay", help="re-derive verification, kinetics and the report from a "
-                                      "capture alone; optionally log it to rerun")
-    p.add_argument("capture", metavar="CAPTURE.mcap")
+                                      "capture alone (optionally log it to rerun), or every "
+                                      "step of a session folder from its raw files")
+    p.add_argument("capture", metavar="CAPTURE.mcap|SESSION_DIR")
     p.add_argument("--out", default=None, metavar="DIR",
-                   help="output folder (default: the capture's name without .mcap)")
+                   help="output folder (default: the capture's name without .mcap; for a "
+                        "session SESSION_DIR/replay)")
     p.add_argument("--rerun", nargs="?", const="", default=None, metavar="FILE.rrd",
                    help="also log the scene to an .rrd (default DIR/capture.rrd)")
     p.add_argument("--json", action="store_true", help="print one JSON line")

@@ -78,6 +78,12 @@ def calibration_of(capture: Capture) -> dict[str, Any] | None:
     return merged
 
 
+#: Below this fraction of tracker frames with the body determined, the tracked pose is not a
+#: measurement of the replay: verification falls back to the controller's joint stream, and
+#: says so in its source label (a capture that lost the body is flagged, never silently used).
+MIN_TRACKED_FRACTION = 0.95
+
+
 def achieved_of(capture: Capture, sync: SyncResult):
     """The achieved input of verification and a label naming its source in the capture."""
     from humrep_lab.geometry import inv
@@ -88,17 +94,22 @@ def achieved_of(capture: Capture, sync: SyncResult):
     T_R_MC = _matrix(mapping.get("placement", {}), "T_R_MC", "mapping.json: placement")
     calib = calibration_of(capture)
     body = sync.settings.body
+    lost = ""
     if calib is not None and "T_HS_H" in calib and body in sync.T_OT_body:
         T_R_OT = _matrix(calib, "T_R_OT", "calibration.json")
         T_HS_H = _matrix(calib, "T_HS_H", "calibration.json")
         T = sync.T_OT_body[body]
         ok = np.isfinite(T).all(axis=(1, 2))
-        T_lab_H = inv(T_R_MC) @ T_R_OT @ T[ok] @ T_HS_H
-        return (Trajectory(times=sync.t_tracker_s[ok], T_lab_humerus=T_lab_H,
-                           source=f"/tracker/body/{body}"), f"/tracker/body/{body}")
+        tracked = float(ok.mean()) if len(ok) else 0.0
+        if tracked >= MIN_TRACKED_FRACTION:
+            T_lab_H = inv(T_R_MC) @ T_R_OT @ T[ok] @ T_HS_H
+            return (Trajectory(times=sync.t_tracker_s[ok], T_lab_humerus=T_lab_H,
+                               source=f"/tracker/body/{body}"), f"/tracker/body/{body}")
+        lost = (f" (the tracker determined {body} in {tracked:.0%} of its frames, below "
+                f"{MIN_TRACKED_FRACTION:.0%}: verified from the controller's joint stream)")
     T_EE_H = _matrix(mapping, "T_EE_H", "mapping.json")
     return (AchievedJoints(times=sync.t_joints_s, q=sync.q, T_R_MC=T_R_MC, T_EE_H=T_EE_H,
-                           source="/robot/joints"), "/robot/joints")
+                           source="/robot/joints"), "/robot/joints" + lost)
 
 
 def verify_settings_of(capture: Capture):

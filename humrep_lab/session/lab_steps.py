@@ -339,6 +339,23 @@ def _hemisphere_pose(ctx: StepContext) -> np.ndarray:
     return make_pose(average_rotations(P[:, :3, :3]), P[:, :3, 3].mean(axis=0))
 
 
+def _simulated_bone(lab: Any):
+    """The simulated lab's humerus (its ground truth): clamped as the fixture's first virtual
+    tool frame (1" distal to the head, across the flange), with a mounting error of a few mm
+    and about a degree — so the digitized tool frame differs from the virtual one, as in the
+    study. Used only to simulate the probe's touches, never by an estimator."""
+    from humrep_lab.calibration.simcapture import SimHumerus
+    from humrep_lab.geometry import exp_so3, inv, make_pose
+    from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
+    from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
+
+    vt = virtual_toolframes(Fixture(humerus_length=DEFAULT_HUMERUS_LENGTH_M, n_rotations=12))
+    mount_error = make_pose(exp_so3([0.010, -0.015, 0.020]), [0.002, -0.003, 0.0015])
+    T_EE_H = vt.T_EE_H[0] @ mount_error
+    return SimHumerus(T_HS_H=inv(lab.tracker.truth.scene.T_EE_HS) @ T_EE_H,
+                      length_m=DEFAULT_HUMERUS_LENGTH_M)
+
+
 def digitize_humerus_step(ctx: StepContext) -> StepOutcome:
     """Digitize the humeral head and epicondyles; fit the GH centre and the ISB humerus frame;
     the tool frame T_EE_H = T_EE_HS · T_HS_H. In the simulated lab the probe tips are
@@ -357,9 +374,9 @@ def digitize_humerus_step(ctx: StepContext) -> StepOutcome:
         raise InputFormatError("live digitizing with the probe at the robot is not available "
                                "in this version; digitize with `humrep calibrate humerus` and "
                                "map with its tool frame", field="protocol.session_steps")
-    from humrep_lab.calibration.simcapture import default_humerus, simulate_digitizing
+    from humrep_lab.calibration.simcapture import simulate_digitizing
 
-    bone = default_humerus()
+    bone = _simulated_bone(lab)
     labels, tips_OT = simulate_digitizing(bone, np.random.default_rng(7), T_OT_HS=T_OT_HS)
     pts = to_hemisphere(tips_OT, T_OT_HS)
     lab_arr = np.asarray(labels)
