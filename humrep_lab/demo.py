@@ -206,6 +206,12 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
 
 
 def _demo(args: argparse.Namespace) -> int:
+    if not args.offline:
+        from humrep_lab.kernels import notify_if_compiling
+        from humrep_lab.session.demo import main_demo
+
+        notify_if_compiling()
+        return main_demo(args.sessions, args.json)
     if args.toolframes <= 0 or args.toolframes % 3:
         raise InputFormatError(f"{args.toolframes}", field="--toolframes",
                                expected="a positive multiple of 3 (3 clamp positions)")
@@ -272,8 +278,16 @@ def _demo(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``demo`` to the top-level parser."""
-    p = sub.add_parser("demo", help="run the offline chain on the bundled jumping-jack trial")
-    p.add_argument("--out", default="out/demo", metavar="DIR", help="output folder")
-    p.add_argument("--toolframes", type=int, default=36, metavar="N")
+    p = sub.add_parser("demo", help="a complete simulated session on the bundled jumping-jack "
+                                    "trial (or, with --offline, the offline chain alone)")
+    p.add_argument("--offline", action="store_true",
+                   help="the offline chain only: map, program, plant + refinement, verify, "
+                        "report (no instruments)")
+    p.add_argument("--sessions", default="out/sessions", metavar="DIR",
+                   help="where the session folder goes (default: out/sessions)")
+    p.add_argument("--out", default="out/demo", metavar="DIR",
+                   help="output folder of --offline (default: out/demo)")
+    p.add_argument("--toolframes", type=int, default=36, metavar="N",
+                   help="virtual tool frames for --offline, a multiple of 3 (default: 36)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_demo)

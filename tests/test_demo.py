@@ -9,7 +9,7 @@ from humrep_lab.cli import main
 
 def test_demo_runs_the_chain_and_writes_every_stage(tmp_path, capsys):
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), "--toolframes", "6", "--json"]) == 0
+    assert main(["demo", "--offline", "--out", str(out), "--toolframes", "6", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["toolframes"] == 6 and summary["feasible_toolframes"] >= 1
     assert summary["max_pos_err_mm"] < 1e-6                      # exact IK tracking
@@ -53,6 +53,6 @@ def test_demo_runs_the_chain_and_writes_every_stage(tmp_path, capsys):
 
 
 def test_demo_refuses_a_tool_frame_count_that_is_not_a_multiple_of_three(capsys):
-    assert main(["demo", "--toolframes", "5"]) == 2
+    assert main(["demo", "--offline", "--toolframes", "5"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "multiple of 3" in err
