@@ -80,7 +80,7 @@ def test_sim_lab_serves_and_stops(capsys):
                 tracker_factory=lambda clock, robot: Probe(clock, robot)) as lab:
         assert lab.tracker.robot is lab.controller.controller
         assert lab.tracker.clock is lab.clock is lab.controller.controller.clock
-        assert set(lab.addresses()) == {"controller"}
+        assert set(lab.addresses()) == {"controller", "trigger_box"}
     assert lab.tracker.closed
 
 
