@@ -31,7 +31,7 @@ def _run(args: argparse.Namespace) -> int:
 
     ses = open_session(protocol=args.protocol, resume=args.resume, sessions_root=args.sessions,
                        name=args.name, operator=args.operator, specimen=args.specimen,
-                       sim=args.sim, host=args.host)
+                       sim=args.sim, host=args.host, lab_settings=args.lab_settings)
     store, instruments = ses.store, ses.instruments
     consent = ProtocolConsent(granted=ses.protocol.robot_consent == "granted" or args.confirm)
     engine = Engine(store, ses.steps, ses.handlers, consent=consent, instruments=instruments)
@@ -113,6 +113,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     lab = p.add_mutually_exclusive_group()
     lab.add_argument("--sim", action="store_true", help="against the simulated lab")
     lab.add_argument("--host", default=None, help="against the real controller at HOST")
+    p.add_argument("--lab-settings", default=None, metavar="LAB.toml",
+                   help="the real lab's tracker and trigger box settings (with --host)")
     p.add_argument("--confirm", action="store_true",
                    help="consent to every robot motion of this run (headless)")
     p.add_argument("--json", action="store_true", help="print one JSON line")

@@ -30,8 +30,8 @@ CAPTURE_RATE_HZ = 100.0
 
 
 # -- opening the instruments ------------------------------------------------------------------
-def open_instruments(*, sim: bool, host: str | None, store: Any = None,
-                     seed: int = 2020) -> Instruments:
+def open_instruments(*, sim: bool, host: str | None, seed: int = 2020,
+                     lab_settings: str | None = None) -> Instruments:
     """The controller, tracker and trigger box of the simulated lab (``sim``) or the real one
     (``host``)."""
     from instruments.fanuc.client import FanucController
@@ -54,16 +54,55 @@ def open_instruments(*, sim: bool, host: str | None, store: Any = None,
             raise
         return Instruments(controller=ctrl, tracker=lab.tracker, trigger=trigger,
                            extra={"lab": lab, "plant": plant})
-    from instruments.fanuc.settings import FanucSettings
-    from instruments.optotrak.driver import open_lab_tracker
+    return _open_real_lab(host, lab_settings)
 
-    ctrl = FanucController(FanucSettings(host=host or "127.0.0.1").with_env())
+
+def _open_real_lab(host: str | None, lab_settings: str | None) -> Instruments:
+    """The real lab: the controller at ``host`` (``HUMREP_FANUC_*`` for ports and
+    credentials), the Certus through NDI's library and the trigger box, from the lab settings
+    TOML (``[optotrak]`` driver settings, ``[tracker] rigs = ["hemisphere.rig", ...]`` in
+    strober order, ``[trigger] port = "/dev/ttyUSB0"``)."""
+    import tomllib
+
+    from instruments.fanuc.client import FanucController
+    from instruments.fanuc.settings import FanucSettings
+    from instruments.optotrak.driver import OptotrakDriverSettings, OptotrakTracker
+    from instruments.optotrak.interface import TrackerSettings
+    from instruments.optotrak.rig import read_rig
+    from instruments.optotrak.trigger import SerialTriggerBox
+
+    if not lab_settings:
+        raise InputFormatError("the real lab needs its settings file", field="--lab-settings",
+                               expected="LAB.toml with [optotrak], [tracker] rigs, [trigger]")
+    path = Path(lab_settings)
     try:
-        tracker = open_lab_tracker()
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise InputFormatError(str(exc), path=path) from None
+    rigs = doc.get("tracker", {}).get("rigs", [])
+    port = doc.get("trigger", {}).get("port")
+    if not rigs or not isinstance(port, str):
+        raise InputFormatError("missing rigid bodies or trigger port", path=path,
+                               field="tracker.rigs / trigger.port",
+                               expected='rigs = ["hemisphere.rig", ...], port = "/dev/tty..."')
+    bodies, first = [], 0
+    for r in rigs:
+        rp = (path.parent / r) if not Path(r).is_absolute() else Path(r)
+        rig = read_rig(rp)
+        bodies.append(rig.definition(rp.stem, first))
+        first += len(rig.markers_mm)
+    ctrl = FanucController(FanucSettings(host=host or "127.0.0.1").with_env())
+    opened: list[Any] = [ctrl]
+    try:
+        tracker = OptotrakTracker.open(OptotrakDriverSettings.from_toml(path))
+        opened.append(tracker)
+        trigger = SerialTriggerBox(port)
     except BaseException:
-        ctrl.close()
+        for dev in opened:
+            dev.close()
         raise
-    return Instruments(controller=ctrl, tracker=tracker)
+    return Instruments(controller=ctrl, tracker=tracker, trigger=trigger, extra={
+        "tracker_settings": TrackerSettings(n_markers=first, rigid_bodies=tuple(bodies))})
 
 
 def instrument_status(instr: Instruments) -> tuple[tuple[str, str], ...]:
@@ -106,17 +145,19 @@ class CaptureMonitor:
                     f"{self.samples} joint samples")
 
 
-def _tracker_settings(lab: Any, digitizing: bool = False):
-    """The tracker's collection settings: the scene's bodies (simulated lab) or the lab's."""
+def _tracker_settings(instr: Instruments, rate_hz: float = CAPTURE_RATE_HZ):
+    """The tracker's collection settings at ``rate_hz``: the simulated scene's bodies, or the
+    lab's rigid bodies (``.rig`` files of the lab settings)."""
+    import dataclasses
+
     from instruments.optotrak.interface import TrackerSettings
 
+    lab = instr.extra.get("lab")
     if lab is not None:
         scene = lab.tracker.scene
-        return TrackerSettings(n_markers=scene.n_markers, frame_rate_hz=CAPTURE_RATE_HZ,
+        return TrackerSettings(n_markers=scene.n_markers, frame_rate_hz=float(rate_hz),
                                rigid_bodies=scene.definitions())
-    from instruments.optotrak.driver import lab_tracker_settings
-
-    return lab_tracker_settings(CAPTURE_RATE_HZ)
+    return dataclasses.replace(instr.extra["tracker_settings"], frame_rate_hz=float(rate_hz))
 
 
 def _wait_idle(ctx: StepContext, ctrl: Any, name: str, timeout_s: float) -> Any:
@@ -153,7 +194,6 @@ def capture_run(ctx: StepContext, main: str, init: str, out: Path, *,
 
     instr = ctx.instruments
     ctrl, tracker, trigger = instr.controller, instr.tracker, instr.trigger
-    lab = instr.extra.get("lab")
     ctrl.run(init, confirm=True)           # consent was given for this step by the engine
     _wait_idle(ctx, ctrl, init, 60.0)
     mon = CaptureMonitor()
@@ -164,7 +204,8 @@ def capture_run(ctx: StepContext, main: str, init: str, out: Path, *,
         for name, data in attachments.items():
             rec.attach(name, data, "application/octet-stream")
         stream = ctrl.open_joint_stream()
-        tracker.configure(_tracker_settings(lab))
+        tracker.configure(_tracker_settings(instr, ctx.settings.get("frame_rate_hz",
+                                                                    CAPTURE_RATE_HZ)))
         tracker.start()
 
         def joints() -> None:
@@ -234,7 +275,7 @@ def connect_step(ctx: StepContext) -> StepOutcome:
         raise InstrumentFault("lab", "controller or tracker not opened")
     st = instr.controller.status()
     lab = instr.extra.get("lab")
-    tracker_settings = _tracker_settings(lab)
+    tracker_settings = _tracker_settings(instr)
     instr.tracker.configure(tracker_settings)
     doc = {"controller": {"state": st.state.value, "program": st.program,
                           "error_code": st.error_code, "error_text": st.error_text},
@@ -271,7 +312,7 @@ def calibrate_frames_step(ctx: StepContext) -> StepOutcome:
     plan = make_plan(PlanSettings(**{k: (tuple(v) if isinstance(v, list) else v)
                                      for k, v in ctx.settings.items()}))
     res, report = calibrate_frames_live(instr.controller, instr.tracker, ctx.dir, confirm=True,
-                                        tracker_settings=_tracker_settings(lab), plan=plan)
+                                        tracker_settings=_tracker_settings(instr), plan=plan)
     summary = {"accepted": bool(res.accepted), "rms_mm": report.get("rms_mm"),
                "sigma": report.get("sigma_summary")}
     if lab is not None:   # error against the simulator's truth, computed outside the estimator
@@ -319,7 +360,7 @@ def _hemisphere_pose(ctx: StepContext) -> np.ndarray:
     from humrep_lab.geometry import average_rotations, make_pose
 
     tracker = ctx.instruments.tracker
-    tracker.configure(_tracker_settings(ctx.instruments.extra.get("lab")))
+    tracker.configure(_tracker_settings(ctx.instruments))
     tracker.start()
     poses = []
     try:

@@ -29,7 +29,7 @@ class OpenSession:
 def open_session(*, protocol: str | Path | None = None, resume: str | Path | None = None,
                  sessions_root: str | Path = "sessions", name: str | None = None,
                  operator: str = "", specimen: str = "", sim: bool = False,
-                 host: str | None = None) -> OpenSession:
+                 host: str | None = None, lab_settings: str | None = None) -> OpenSession:
     """A new session from ``protocol`` or the session folder ``resume``."""
     from humrep_lab.session.offline_steps import HANDLERS
     from humrep_lab.session.protocol import load_protocol
@@ -48,16 +48,21 @@ def open_session(*, protocol: str | Path | None = None, resume: str | Path | Non
     if needs_lab and not (sim or host):
         raise InputFormatError("this protocol uses instruments", field="--sim/--host",
                                expected="--sim (the simulated lab) or --host H")
-    if store is None:
-        store = SessionStore.create(sessions_root, name or proto.name, proto, operator=operator,
-                                    specimen=specimen,
-                                    lab="sim" if sim else (host or "offline"))
     handlers = dict(HANDLERS)
     instruments = None
-    if needs_lab:
+    if needs_lab:   # opened before a new folder is made: a lab that cannot open leaves none
         from humrep_lab.session.lab_steps import HANDLERS as LAB
         from humrep_lab.session.lab_steps import open_instruments
 
         handlers.update(LAB)
-        instruments = open_instruments(sim=sim, host=host, store=store)
+        instruments = open_instruments(sim=sim, host=host, lab_settings=lab_settings)
+    if store is None:
+        try:
+            store = SessionStore.create(sessions_root, name or proto.name, proto,
+                                        operator=operator, specimen=specimen,
+                                        lab="sim" if sim else (host or "offline"))
+        except BaseException:
+            if instruments is not None:
+                instruments.close()
+            raise
     return OpenSession(store, proto, steps, handlers, instruments)

@@ -13,7 +13,8 @@ def _tui(args: argparse.Namespace) -> int:
 
     ses = open_session(protocol=None if args.resume else args.protocol, resume=args.resume,
                        sessions_root=args.sessions, operator=args.operator,
-                       specimen=args.specimen, sim=args.sim, host=args.host)
+                       specimen=args.specimen, sim=args.sim, host=args.host,
+                       lab_settings=args.lab_settings)
     consent = OperatorConsent()
     engine = Engine(ses.store, ses.steps, ses.handlers, consent=consent,
                     instruments=ses.instruments)
@@ -48,4 +49,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     lab = p.add_mutually_exclusive_group()
     lab.add_argument("--sim", action="store_true", help="against the simulated lab")
     lab.add_argument("--host", default=None, help="against the real controller at HOST")
+    p.add_argument("--lab-settings", default=None, metavar="LAB.toml",
+                   help="the real lab's tracker and trigger box settings (with --host)")
     p.set_defaults(func=_tui)
