@@ -22,6 +22,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab.cell.clearance import Scene, path_clearance
+from humrep_lab.cell.visibility import Visibility, frame_visibility, visibility_arrays
 from humrep_lab.geometry import inv, make_pose, rot_z
 from humrep_lab.mapping.cost import ExponentialCost
 from humrep_lab.mapping.paths import select_wrist, unwrap_path, wrist_flips
@@ -81,7 +82,10 @@ class Evaluation:
     ``singular_frames``/``unreachable_frames`` (P, 8) counts; ``acc_peak`` (P, 8, 6) or None;
     ``start_position`` (P, 3) flange origin at the first frame in base; ``clearance`` (P, 8) m,
     the smallest signed distance of the scene's checks over all frames (inf without a scene),
-    with its ``clearance_frame`` and ``clearance_check`` (P, 8) indices (−1: none).
+    with its ``clearance_frame`` and ``clearance_check`` (P, 8) indices (−1: none);
+    ``visibility`` (P, 8) rad, the smallest visibility margin of the hemisphere over the
+    desired flange poses (:mod:`humrep_lab.cell.visibility`; inf when not checked), with its
+    ``visibility_frame`` (P, 8) (−1: none). It depends on the placement only (not the branch).
     """
 
     q: Array
@@ -97,6 +101,8 @@ class Evaluation:
     clearance: Array
     clearance_frame: NDArray[np.int_]
     clearance_check: NDArray[np.int_]
+    visibility: Array
+    visibility_frame: NDArray[np.int_]
 
 
 @njit(cache=True, inline="always")
@@ -139,8 +145,8 @@ def reach_margin(model: RobotModel, T_R_EE: Array) -> Array:
  _C_LEN) = (int(v) for v in np.cumsum([0, 16, 8, 6, 6, 3, 6, 6, 6, 1, 6, 4]))
 # Layout of the per-(placement, branch) figures
 _F_COST, _F_PEAK, _F_POS, _F_REACH = 0, 1, 7, 13
-_F_SING, _F_UNREACH, _F_ACC, _F_CLEAR, _F_CLEAR_FRAME, _F_CLEAR_CHECK, _F_LEN = (
-    14, 15, 16, 22, 23, 24, 25)
+(_F_SING, _F_UNREACH, _F_ACC, _F_CLEAR, _F_CLEAR_FRAME, _F_CLEAR_CHECK, _F_VIS,
+ _F_VIS_FRAME, _F_LEN) = (14, 15, 16, 22, 23, 24, 25, 26, 27)
 
 
 @njit(cache=True, error_model="numpy")
@@ -148,13 +154,15 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
                      consts: Array, q: Array, u: Array, figures: Array, start: Array,
                      with_acc: bool, chain: Array, cap_body: NDArray[np.int64], cap_p: Array,
                      cap_r: Array, planes: Array, boxes: Array,
-                     checks: NDArray[np.int64]) -> None:
+                     checks: NDArray[np.int64], vis_prm: Array, vis_body: Array) -> None:
     """Fill the outputs of :func:`evaluate`: q (P, M, K, 6), u (P, M−1, K, 6), figures
     (P, K, _F_LEN) and start (P, 3). Figures per element are those of ``robot.limits``
     (velocity/position/acceleration in the FANUC convention) and ``mapping.cost``:
     tests/mapping/test_evaluate.py holds the kernel to both. The clearance figures are
     :func:`humrep_lab.cell.clearance.frame_clearance` over the reachable frames (the scene's
-    arrays follow ``with_acc``; no checks: inf)."""
+    arrays follow ``with_acc``; no checks: inf). The visibility figures are
+    :func:`humrep_lab.cell.visibility.frame_visibility` of every desired flange pose (no
+    markers in ``vis_body``: inf)."""
     P, M, K = X.shape[0], T_c_EE.shape[0], branches.shape[0]
     T_root_base = consts[_C_ROOT:_C_GEOM].reshape((4, 4))
     geometry, offsets = consts[_C_GEOM:_C_OFF], consts[_C_OFF:_C_SIGN]
@@ -179,6 +187,7 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
     with_acc = with_acc and M > 2
     frames = np.empty((8, 4, 4))
     ends = np.empty((cap_body.shape[0], 2, 3))
+    vis_scratch = np.empty(vis_body.shape[0])
     for p in range(P):
         cy, sy = math.cos(X[p, 0]), math.sin(X[p, 0])
         for i in range(M):
@@ -199,6 +208,14 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
                 T[i, r, 3] += T_root_base[r, 3]
             T[i, 3, :] = 0.0
             T[i, 3, 3] = 1.0
+        vis_min, vis_i = math.inf, -1
+        if vis_body.shape[0] > 0:
+            for i in range(M):
+                v = frame_visibility(T[i], vis_prm, vis_body, vis_scratch)
+                if v < vis_min or math.isnan(v):
+                    vis_min, vis_i = v, i
+                    if math.isnan(v):
+                        break
         done = np.zeros(4, dtype=np.bool_)
         reach_done = np.zeros(2, dtype=np.bool_)
         for kb in range(K):
@@ -254,6 +271,8 @@ def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.in
             figures[p, kb, _F_CLEAR] = clear
             figures[p, kb, _F_CLEAR_FRAME] = clear_i
             figures[p, kb, _F_CLEAR_CHECK] = clear_k
+            figures[p, kb, _F_VIS] = vis_min
+            figures[p, kb, _F_VIS_FRAME] = vis_i
             if with_acc:
                 for k in range(6):
                     figures[p, kb, _F_ACC + k] = 0.0
@@ -292,17 +311,17 @@ _DEFAULT_COST = ExponentialCost()
 
 def evaluate(model: RobotModel, motion: FlangeMotion, x: ArrayLike,
              cost: ExponentialCost | None = None, branch: int | None = None,
-             scene: Scene | None = None) -> Evaluation:
+             scene: Scene | None = None, visibility: Visibility | None = None) -> Evaluation:
     """Solve, connect and score the flange motion for placements x (P, 4) (or (4,)).
 
     With ``branch`` only the path starting in that branch is built (the branch axis of every
     result then has length 1): what an optimizer over the placement needs, at 1/8 the work.
     With ``scene`` (:func:`humrep_lab.cell.clearance.build_scene`) every frame's clearance is
-    computed too.
+    computed too; with ``visibility`` the hemisphere's visibility margin at every frame.
     """
     X = np.atleast_2d(np.asarray(x, dtype=float))
     branches = _ALL_BRANCHES if branch is None else np.array([branch])
-    return _Buffers(model, motion, cost, branches, len(X), scene).run(X)
+    return _Buffers(model, motion, cost, branches, len(X), scene, visibility).run(X)
 
 
 def _no_scene(model: RobotModel) -> tuple:
@@ -318,9 +337,11 @@ class _Buffers:
     """Constants and output arrays of the compiled pass for P placements × the branches."""
 
     def __init__(self, model: RobotModel, motion: FlangeMotion, cost: ExponentialCost | None,
-                 branches: NDArray[np.int64], P: int, scene: Scene | None = None) -> None:
+                 branches: NDArray[np.int64], P: int, scene: Scene | None = None,
+                 visibility: Visibility | None = None) -> None:
         M, K = len(motion.T_c_EE), len(branches)
-        self.scene_args = _no_scene(model) if scene is None else scene.arrays
+        self.scene_args = ((_no_scene(model) if scene is None else scene.arrays)
+                           + visibility_arrays(visibility, model.chain.T_base_root))
         self.T_c_EE = np.ascontiguousarray(motion.T_c_EE)
         self.dt = np.ascontiguousarray(motion.dt)
         self.branches = branches
@@ -344,7 +365,9 @@ class _Buffers:
                           acc_peak=f[..., _F_ACC:_F_CLEAR] if self.with_acc else None,
                           start_position=self.start, clearance=f[..., _F_CLEAR],
                           clearance_frame=f[..., _F_CLEAR_FRAME].astype(np.int64),
-                          clearance_check=f[..., _F_CLEAR_CHECK].astype(np.int64))
+                          clearance_check=f[..., _F_CLEAR_CHECK].astype(np.int64),
+                          visibility=f[..., _F_VIS],
+                          visibility_frame=f[..., _F_VIS_FRAME].astype(np.int64))
 
 
 class BranchEvaluator:
@@ -356,8 +379,10 @@ class BranchEvaluator:
     """
 
     def __init__(self, model: RobotModel, motion: FlangeMotion, branch: int,
-                 cost: ExponentialCost | None = None, scene: Scene | None = None) -> None:
-        self._buffers = _Buffers(model, motion, cost, np.array([branch]), 1, scene)
+                 cost: ExponentialCost | None = None, scene: Scene | None = None,
+                 visibility: Visibility | None = None) -> None:
+        self._buffers = _Buffers(model, motion, cost, np.array([branch]), 1, scene,
+                                 visibility)
         self._X = np.empty((1, 4))
 
     def __call__(self, x: ArrayLike) -> Evaluation:

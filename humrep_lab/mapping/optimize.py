@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from humrep_lab.cell.cell import Cell, default_cell
 from humrep_lab.cell.clearance import Scene, build_scene, trajectory_clearance
 from humrep_lab.cell.specimen import Specimen
+from humrep_lab.cell.visibility import Visibility, VisibilityCheck, trajectory_visibility
 from humrep_lab.geometry import log_so3
 from humrep_lab.mapping.cost import ExponentialCost
 from humrep_lab.mapping.evaluate import (
@@ -99,6 +100,9 @@ class MappingSettings:
     cell: Cell = field(default_factory=default_cell)   # floor, pedestal, boxes, margin
     clearance: bool = True            # clearance constraints (False: the study's search)
     exchange_clearance_m: float = 0.02   # exchange frames within this of the margin
+    visibility: Visibility | None = None  # the hemisphere must stay seen (None: not checked)
+    exchange_visibility_deg: float = 3.0  # exchange frames within this of the required margin
+    visibility_reserve_deg: float = 0.1   # the search's reserve on the visibility margin
 
     def __post_init__(self) -> None:
         for name in ("local_solver", "warm_solver"):
@@ -135,6 +139,7 @@ class MappingResult:
     min_clearance_m: float = float("inf")     # smallest signed distance over frames (no scene: inf)
     clearance_frame: int = -1                 # its frame index
     clearance_pair: str = "none"              # which shapes ("forearm (link_4) vs floor")
+    visibility: VisibilityCheck | None = None  # the hemisphere's worst frame (None: unchecked)
     scene: Scene | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -167,27 +172,30 @@ def _motion_at(full: FlangeMotion, times: Array, idx: NDArray[np.int_]) -> Flang
 def _constraint_table(ev: Evaluation, s: MappingSettings, strict: bool = False) -> Array:
     """Constraint values g <= 0, (P, K, 20) for every placement and branch (NaN → violated):
     6 speed peaks, 6 position margins, reach, 6 workspace-box faces, clearance (the cell's
-    margin minus the smallest clearance, at least −1 m). Unless ``strict``, the
+    margin minus the smallest clearance, at least −1 m), visibility (the required margin
+    minus the hemisphere's smallest visibility margin, rad, at least −1). Unless ``strict``, the
     search keeps the settings' small safety margins from the speed and position limits, so
     that round-off at a boundary never decides feasibility."""
     u_max = s.max_utilisation - (0.0 if strict else s.utilisation_margin)
     m_min = 0.0 if strict else np.radians(s.position_margin_deg)
+    v_min = 0.0 if s.visibility is None else (
+        s.visibility.margin + (0.0 if strict else np.radians(s.visibility_reserve_deg)))
     prm = np.array([u_max, m_min, s.reach_safety_m, *s.workspace.lower, *s.workspace.upper,
-                    s.cell.margin])
+                    s.cell.margin, v_min])
     g = np.empty((*ev.cost.shape, N_CONSTRAINTS))
     _fill_constraints(ev.peak, ev.position_margin, ev.reach_margin, ev.start_position,
-                      ev.clearance, prm, g)
+                      ev.clearance, ev.visibility, prm, g)
     return g
 
 
-N_CONSTRAINTS = 20
+N_CONSTRAINTS = 21
 
 
 @njit(cache=True)
 def _fill_constraints(peak: Array, pos_margin: Array, reach: Array, start: Array,
-                      clearance: Array, prm: Array, g: Array) -> None:
-    """g (P, K, 20) of :func:`_constraint_table`; ``prm`` = (allowed peak, position margin,
-    reach safety, box lower (3), box upper (3), clearance margin)."""
+                      clearance: Array, visibility: Array, prm: Array, g: Array) -> None:
+    """g (P, K, 21) of :func:`_constraint_table`; ``prm`` = (allowed peak, position margin,
+    reach safety, box lower (3), box upper (3), clearance margin, visibility margin)."""
     for p in range(g.shape[0]):
         for b in range(g.shape[1]):
             for k in range(6):
@@ -198,14 +206,15 @@ def _fill_constraints(peak: Array, pos_margin: Array, reach: Array, start: Array
                 g[p, b, 13 + k] = prm[3 + k] - start[p, k]
                 g[p, b, 16 + k] = start[p, k] - prm[6 + k]
             g[p, b, 19] = max(prm[9] - clearance[p, b], -1.0)
-            for k in range(20):
+            g[p, b, 20] = max(prm[10] - visibility[p, b], -1.0)
+            for k in range(21):
                 if math.isnan(g[p, b, k]):
                     g[p, b, k] = 1.0
 
 
 def _constraints(ev: Evaluation, p: int, b: int, s: MappingSettings,
                  strict: bool = False) -> Array:
-    """Constraint values g <= 0 (20,) of placement p, branch b."""
+    """Constraint values g <= 0 (21,) of placement p, branch b."""
     return _constraint_table(ev, s, strict)[p, b]
 
 
@@ -233,7 +242,8 @@ class _Problem:
                  s: MappingSettings, scene: Scene | None = None) -> None:
         self.model, self.motion, self.branch, self.s = model, motion, branch, s
         self.evals = 0
-        self._evaluator = BranchEvaluator(model, motion, branch, s.cost, scene)
+        self._evaluator = BranchEvaluator(model, motion, branch, s.cost, scene,
+                                          s.visibility)
         self._x: Array | None = None
         self._ev: Evaluation | None = None
 
@@ -280,7 +290,8 @@ def _local_solve(model: RobotModel, motion: FlangeMotion, x0: Array, branch: int
         prob_g = GradientProblem(model, motion, branch, s)
         x = prob_g.solve(x0, s.gradient_iterations, radius_m, np.radians(radius_deg))
         evals += prob_g.evals
-        if _key(evaluate(model, motion, x[None], s.cost, branch, scene), s)[0] == 0.0:
+        ev = evaluate(model, motion, x[None], s.cost, branch, scene, s.visibility)
+        if _key(ev, s)[0] == 0.0:
             return x, evals + 1
         x0 = x
     prob = _Problem(model, motion, branch, s, scene)
@@ -298,7 +309,8 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
                    model: RobotModel | None = None, settings: MappingSettings | None = None,
                    warm_start: MappingResult | tuple[Array, int] | None = None,
                    seeds: tuple[tuple[Array, int], ...] = (),
-                   specimen: Specimen | None = None) -> MappingResult:
+                   specimen: Specimen | None = None,
+                   visibility: Visibility | None = None) -> MappingResult:
     """Map humerus poses ``T_MC_H`` (N, 4, 4) at ``times`` (N,) with tool frame ``T_EE_H``.
 
     With ``warm_start`` (e.g. the result for the virtual tool frame, when the physical one was
@@ -307,11 +319,15 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     starts to the grid's (e.g. a neighbouring tool frame's optimum). Clearances (unless
     ``settings.clearance`` is False) are those of ``settings.cell`` with the robot's links and,
     when given, the ``specimen`` on this tool frame
-    (:func:`humrep_lab.cell.specimen.specimen_for_trajectory` builds a trial's).
+    (:func:`humrep_lab.cell.specimen.specimen_for_trajectory` builds a trial's). With
+    ``visibility`` (or ``settings.visibility``) the hemisphere must stay visible to the
+    tracker at every frame (:mod:`humrep_lab.cell.visibility`).
     """
     t_start = time.perf_counter()
     model = model or m20ia()
     s = settings or MappingSettings()
+    if visibility is not None:
+        s = dataclasses.replace(s, visibility=visibility)
     times = np.asarray(times, dtype=float)
     n = len(times)
     rate = 1.0 / float(np.median(np.diff(times)))
@@ -329,7 +345,7 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     else:
         coarse = _motion_at(full, times, _subsample(n, rate, s.coarse_rate_hz))
         X = _grid(s)
-        ev = evaluate(model, coarse, X, s.cost, scene=scene)
+        ev = evaluate(model, coarse, X, s.cost, scene=scene, visibility=s.visibility)
         evals += len(X)
         viol, cost = _score(ev, s)
         seen = {b for _, b in candidates}
@@ -345,7 +361,8 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     # while no feasible solution has been found.
     ranked = []
     for x0, b in candidates:
-        ranked.append((_key(evaluate(model, refine, x0[None], s.cost, b, scene), s), x0, b))
+        ev0 = evaluate(model, refine, x0[None], s.cost, b, scene, s.visibility)
+        ranked.append((_key(ev0, s), x0, b))
         evals += 1
     ranked.sort(key=lambda r: r[0])
     best: tuple[tuple[float, float], Array, int] | None = None
@@ -353,7 +370,7 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
         x, n_evals = _local_solve(model, refine, x0, b, s, warm=warm_start is not None,
                                   scene=scene)
         evals += n_evals + 1
-        key = _key(evaluate(model, refine, x[None], s.cost, b, scene), s)
+        key = _key(evaluate(model, refine, x[None], s.cost, b, scene, s.visibility), s)
         if key0 < key:             # a local solver's end point is never worse than its start
             x, key = x0, key0
         if best is None or key < best[0]:
@@ -363,7 +380,7 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
     assert best is not None
     _, x, b = best
 
-    ev = evaluate(model, full, x[None], s.cost, b, scene)
+    ev = evaluate(model, full, x[None], s.cost, b, scene, s.visibility)
     evals += 1
     # Subsampling averages speeds over a sampling interval and can hide a peak. Exchange
     # method: add the frame pairs where the full-rate speed is near or over the allowed peak
@@ -381,13 +398,18 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
         if scene is not None:      # frames near or past the clearance margin
             per_frame = trajectory_clearance(scene, ev.q[0, :, 0, :]).per_frame
             close = np.flatnonzero(~(per_frame >= s.cell.margin + s.exchange_clearance_m))
-        grown = np.union1d(idx, np.concatenate([hot, hot + 1, extreme, close]))
+        hidden = np.zeros(0, dtype=np.int64)
+        if s.visibility is not None:   # frames near or past the visibility margin
+            m = trajectory_visibility(s.visibility, flange_in_base(full, x[None])[0])
+            hidden = np.flatnonzero(~(m.margin_per_frame >= s.visibility.margin + np.radians(
+                s.exchange_visibility_deg)))
+        grown = np.union1d(idx, np.concatenate([hot, hot + 1, extreme, close, hidden]))
         if len(grown) == len(idx):
             break
         idx = grown
         prob = _Problem(model, _motion_at(full, times, idx), b, s, scene)
         x_c = prob.solve(x, s.exchange_evals, step_scale=0.3)
-        ev_c = evaluate(model, full, x_c[None], s.cost, b, scene)
+        ev_c = evaluate(model, full, x_c[None], s.cost, b, scene, s.visibility)
         evals += prob.evals + 1
         if _key(ev_c, s) < _key(ev, s):
             x, ev = x_c, ev_c
@@ -395,11 +417,12 @@ def map_trajectory(times: Array, T_MC_H: Array, T_EE_H: Array, *,
         prob = _Problem(model, full, b, s, scene)
         x_p = prob.solve(x, s.polish_evals)
         evals += prob.evals + 1
-        ev_p = evaluate(model, full, x_p[None], s.cost, b, scene)
+        ev_p = evaluate(model, full, x_p[None], s.cost, b, scene, s.visibility)
         if _key(ev_p, s) < _key(ev, s):
             x, ev = x_p, ev_p
     for x_s, b_s in seeds:            # the result is never worse than a seed, at the full rate
-        ev_s = evaluate(model, full, np.asarray(x_s, float)[None], s.cost, int(b_s), scene)
+        ev_s = evaluate(model, full, np.asarray(x_s, float)[None], s.cost, int(b_s), scene,
+                        s.visibility)
         evals += 1
         if _key(ev_s, s) < _key(ev, s):
             x, b, ev = np.asarray(x_s, float), int(b_s), ev_s
@@ -452,6 +475,13 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
         what = (f"collision {pair}: depth {-clear * 1000:.0f} mm" if clear < 0 else
                 f"clearance {pair} {clear * 1000:.0f} mm < margin {s.cell.margin * 1000:.0f} mm")
         reasons.append(f"{what} at t = {times[clear_i]:.3f} s (frame {clear_i})")
+    vis = None
+    if s.visibility is not None:      # what the tracker would see of the joint path
+        with np.errstate(invalid="ignore"):
+            vis = trajectory_visibility(s.visibility, fk(model, q))
+        if g[20] > 0:
+            reasons.append(vis.describe(times) if vis.frame >= 0 else
+                           "hemisphere visibility undefined (NaN joint path)")
     T_des = flange_in_base(motion, x[None])[0] @ T_EE_H           # humerus poses in base
     with np.errstate(invalid="ignore"):
         T_fk = fk(model, q, T_EE_H)
@@ -472,7 +502,7 @@ def _result(model: RobotModel, motion: FlangeMotion, times: Array, T_EE_H: Array
         reach_margin_m=float(ev.reach_margin[0, 0]), singular_frames=int(ev.singular_frames[0, 0]),
         max_pos_err_mm=pos_err * 1000.0, max_rot_err_deg=float(np.degrees(rot_err)),
         evaluations=evals, seconds=seconds, settings=s, min_clearance_m=clear,
-        clearance_frame=clear_i, clearance_pair=pair, scene=scene)
+        clearance_frame=clear_i, clearance_pair=pair, visibility=vis, scene=scene)
 
 
 def _with_joints(model: RobotModel, ev: Evaluation, q: Array, dt: Array,
@@ -488,10 +518,15 @@ def _with_joints(model: RobotModel, ev: Evaluation, q: Array, dt: Array,
         qdd = np.diff(qd, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
         acc = np.max(acceleration_utilisation(qdd, lim), axis=0)[None, None]
     clear = {}
+    if s.visibility is not None:
+        with np.errstate(invalid="ignore"):
+            v = trajectory_visibility(s.visibility, fk(model, q))
+        clear = {"visibility": np.array([[v.min_margin]]),
+                 "visibility_frame": np.array([[v.frame]])}
     if scene is not None:
         c = trajectory_clearance(scene, q)
         k = int(c.check[c.frame]) if c.frame >= 0 else -1
-        clear = {"clearance": np.array([[c.minimum]]),
+        clear |= {"clearance": np.array([[c.minimum]]),
                  "clearance_frame": np.array([[c.frame]]), "clearance_check": np.array([[k]])}
     return dataclasses.replace(
         ev, **clear, q=q[None, :, None, :], utilisation=u[None, :, None, :],
@@ -512,7 +547,8 @@ def apply_tolerance(result: MappingResult, T_MC_H: Array, *, pos_tol_mm: float,
     T_R_H = result.T_R_MC @ np.asarray(T_MC_H, dtype=float)
     shaved = shave_peaks(model, result.q, result.times, T_R_H, result.T_EE_H,
                          pos_tol_mm=pos_tol_mm, rot_tol_deg=rot_tol_deg)
-    ev = evaluate(model, motion, result.x[None], s.cost, result.branch, result.scene)
+    ev = evaluate(model, motion, result.x[None], s.cost, result.branch, result.scene,
+                  s.visibility)
     ev = _with_joints(model, ev, shaved.q, np.diff(result.times), s, result.scene)
     out = _result(model, motion, result.times, result.T_EE_H, result.x, result.branch, ev, s,
                   result.evaluations + 1, result.seconds + time.perf_counter() - t0,
@@ -523,4 +559,6 @@ def apply_tolerance(result: MappingResult, T_MC_H: Array, *, pos_tol_mm: float,
 
 def settings_dict(s: MappingSettings) -> dict:
     """Settings as plain JSON-able data."""
-    return asdict(s)
+    out = asdict(dataclasses.replace(s, visibility=None))
+    out["visibility"] = None if s.visibility is None else s.visibility.as_dict()
+    return out

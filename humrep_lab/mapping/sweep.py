@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from humrep_lab.cell.specimen import Specimen
+from humrep_lab.cell.visibility import Visibility
 from humrep_lab.errors import InputFormatError
 from humrep_lab.mapping.optimize import MappingResult, MappingSettings, map_trajectory
 from humrep_lab.motion.trajectory import Trajectory
@@ -62,9 +63,12 @@ def map_toolframes(times: Array, T_MC_H: Array, T_EE_H: Array, labels: tuple[str
                    *, model: RobotModel | None = None, settings: MappingSettings | None = None,
                    warm_start: tuple[Array, int] | None = None,
                    progress: Callable[[int, int], None] | None = None,
-                   specimen: Specimen | None = None) -> SweepResult:
+                   specimen: Specimen | None = None,
+                   visibility: Visibility | None = None) -> SweepResult:
     """Map the trial with every tool frame ``T_EE_H`` (K, 4, 4); ``progress(done, total)``.
     ``specimen``: what the flange carries, for the clearance constraints (robot alone if None).
+    ``visibility``: the tracker and the hemisphere on the flange, which must stay visible at
+    every frame (:mod:`humrep_lab.cell.visibility`; None: not checked).
 
     With ``warm_start`` (placement x, branch) every tool frame is refined locally from it.
     """
@@ -73,7 +77,8 @@ def map_toolframes(times: Array, T_MC_H: Array, T_EE_H: Array, labels: tuple[str
         seeds = () if not results else ((results[-1].x, results[-1].branch),)
         results.append(map_trajectory(times, T_MC_H, T, model=model, settings=settings,
                                       seeds=seeds if warm_start is None else (),
-                                      warm_start=warm_start, specimen=specimen))
+                                      warm_start=warm_start, specimen=specimen,
+                                      visibility=visibility))
         if progress is not None:
             progress(k + 1, len(T_EE_H))
     res = tuple(results)
