@@ -24,7 +24,9 @@ tests).
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -221,6 +223,82 @@ def trajectory_visibility(vis: Visibility, T_R_EE: ArrayLike) -> VisibilityCheck
     return VisibilityCheck(margin, count, i, float(margin[i]), int(count[i]), vis)
 
 
+# -- files -------------------------------------------------------------------------------
+def read_pose(path: str | Path) -> Array:
+    """One pose (4, 4) m from a CSV row: 16 numbers (4x4 row-major, m) or XYZWPR (x, y, z mm,
+    w, p, r deg, optional header) — the tool-frame formats of :mod:`motion.formats.seed`."""
+    from humrep_lab.motion.formats.seed import read_tool_frames, read_tool_frames_xyzwpr
+
+    try:
+        T = read_tool_frames(path)
+    except InputFormatError as first:
+        try:
+            T = read_tool_frames_xyzwpr(path)
+        except InputFormatError:
+            raise InputFormatError(first.problem, path=path, line=first.line,
+                                   expected="one row: 16 numbers (4x4 row-major, m) or "
+                                            "x, y, z mm, w, p, r deg") from None
+    if len(T) != 1:
+        raise InputFormatError(f"{len(T)} poses", path=path, expected="exactly one pose")
+    return T[0]
+
+
+_HS_KEYS = {"T_EE_HS", "markers_m", "normals", "cone_deg", "min_visible", "margin_deg"}
+
+
+def load_hemisphere(path: str | Path, T_R_OT: ArrayLike) -> Visibility:
+    """The :class:`Visibility` of a hemisphere file and the tracker pose ``T_R_OT``::
+
+        [hemisphere]
+        T_EE_HS = [[1, 0, 0, 0], [0, 1, 0, 0.01], [0, 0, 1, 0.08], [0, 0, 0, 1]]   # m
+        markers_m = [[0, 0, 0.05], ...]   # (K, 3) in HS, the rigid-body definition's
+        normals = [[0, 0, 1], ...]        # (K, 3) LED normals in HS
+        cone_deg = 60.0                   # optional, defaults of Visibility
+        min_visible = 4
+        margin_deg = 5.0
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputFormatError("no such file", path=path) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputFormatError(f"not valid TOML: {exc}", path=path) from None
+    hs = data.get("hemisphere")
+    if not isinstance(hs, dict):
+        raise InputFormatError("no [hemisphere] table", path=path, field="hemisphere")
+    unknown = sorted(set(hs) - _HS_KEYS)
+    missing = sorted({"T_EE_HS", "markers_m", "normals"} - set(hs))
+    if unknown or missing:
+        raise InputFormatError(f"unknown {unknown}, missing {missing}", path=path,
+                               field="hemisphere", expected=f"keys among {sorted(_HS_KEYS)}")
+    try:
+        kw = {k: hs[k] for k in ("cone_deg", "min_visible", "margin_deg") if k in hs}
+        for k, v in kw.items():
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise InputFormatError(f"{v!r}", field=f"hemisphere.{k}", expected="a number")
+        return Visibility(T_R_OT, np.asarray(hs["T_EE_HS"], dtype=float),
+                          np.asarray(hs["markers_m"], dtype=float),
+                          np.asarray(hs["normals"], dtype=float), **kw)
+    except InputFormatError as exc:
+        raise InputFormatError(exc.problem, path=path, field=exc.field,
+                               expected=exc.expected) from None
+    except (ValueError, TypeError) as exc:
+        raise InputFormatError(f"not numeric arrays ({exc})", path=path,
+                               field="hemisphere") from None
+
+
+def hemisphere_toml(vis: Visibility) -> str:
+    """The TOML text of a visibility's hemisphere (:func:`load_hemisphere` reads it back)."""
+    def rows(A: Array) -> str:
+        return "[" + ", ".join("[" + ", ".join(repr(float(v)) for v in r) + "]" for r in A) + "]"
+
+    return "\n".join(["[hemisphere]", f"T_EE_HS = {rows(vis.T_EE_HS)}",
+                      f"markers_m = {rows(vis.markers_m)}", f"normals = {rows(vis.normals)}",
+                      f"cone_deg = {float(vis.cone_deg)!r}", f"min_visible = {vis.min_visible}",
+                      f"margin_deg = {float(vis.margin_deg)!r}"]) + "\n"
+
+
 __all__ = [
     "DEFAULT_CONE_DEG",
     "DEFAULT_MARGIN_DEG",
@@ -228,7 +306,10 @@ __all__ = [
     "VisibilityCheck",
     "default_min_visible",
     "frame_visibility",
+    "hemisphere_toml",
+    "load_hemisphere",
     "marker_angles",
+    "read_pose",
     "trajectory_visibility",
     "visibility_arrays",
 ]

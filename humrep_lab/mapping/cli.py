@@ -61,15 +61,31 @@ def _progress(label: str):
 
 
 def _cell_settings(args: argparse.Namespace, traj):
-    """Mapping settings with the cell of ``--cell`` (default cell without), and the
-    trial's specimen (activity's elbow angle, trial's humerus length)."""
-    from humrep_lab.cell.cell import load_cell
+    """Mapping settings with the cell of ``--cell`` (default cell without) and the
+    hemisphere's visibility (``--hemisphere`` with ``--tracker-pose`` or the cell's tracker
+    pose), and the trial's specimen (activity's elbow angle, trial's humerus length)."""
+    from humrep_lab.cell.cell import default_cell, load_cell
     from humrep_lab.cell.specimen import specimen_for_trajectory
     from humrep_lab.mapping.optimize import MappingSettings
 
-    if getattr(args, "cell", None):
-        return MappingSettings(cell=load_cell(args.cell)), specimen_for_trajectory(traj)
-    return MappingSettings(), specimen_for_trajectory(traj)
+    cell = load_cell(args.cell) if getattr(args, "cell", None) else default_cell()
+    visibility = None
+    tracker = getattr(args, "tracker_pose", None)
+    hemisphere = getattr(args, "hemisphere", None)
+    if tracker or hemisphere:
+        from humrep_lab.cell.visibility import load_hemisphere, read_pose
+
+        if not hemisphere:
+            raise InputFormatError("a tracker pose without the hemisphere", field="--hemisphere",
+                                   expected="--hemisphere HS.toml (markers, LED normals, T_EE_HS)")
+        T_R_OT = read_pose(tracker) if tracker else cell.T_R_OT
+        if T_R_OT is None:
+            raise InputFormatError("no tracker pose", field="--tracker-pose",
+                                   expected="--tracker-pose FILE or [cell.tracker] T_R_OT in "
+                                            "the --cell file")
+        visibility = load_hemisphere(hemisphere, T_R_OT)
+    return (MappingSettings(cell=cell, visibility=visibility),
+            specimen_for_trajectory(traj))
 
 
 def _map(args: argparse.Namespace) -> int:
@@ -147,6 +163,11 @@ def _map(args: argparse.Namespace) -> int:
         if c is not None and c["frame"] is not None:
             print(f"  minimum clearance {c['min_m'] * 1000:.0f} mm (margin "
                   f"{c['margin_m'] * 1000:.0f} mm): {c['pair']} at t = {c['time_s']:.3f} s")
+        v = report["visibility"]
+        if v is not None and v["frame"] is not None:
+            print(f"  hemisphere: worst frame t = {v['time_s']:.3f} s, {v['visible_markers']} "
+                  f"of {v['markers']} markers visible ({v['min_visible']} needed), margin "
+                  f"{v['min_margin_deg']:.1f} deg (required {v['margin_deg']:g} deg)")
         if not r.feasible and np.isfinite(r.min_slowdown):     # NaN: unreachable frames
             print(f"  smallest uniform slow-down that fits the speed limits: {r.min_slowdown:.2f}×")
         print(f"  wrote {', '.join(report['outputs'])} in {args.out}")
@@ -198,6 +219,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cell", metavar="CELL.toml",
                    help="the robot cell (floor, pedestal, keep-out boxes, margin); default: "
                         "floor-mounted robot, floor in base_link's plane, 50 mm margin")
+    p.add_argument("--tracker-pose", metavar="FILE",
+                   help="the tracker in the robot base (T_R_OT): a CSV row of 16 numbers "
+                        "(4x4 row-major, m) or x,y,z mm,w,p,r deg; default: the --cell file's "
+                        "[cell.tracker]")
+    p.add_argument("--hemisphere", metavar="HS.toml",
+                   help="the hemisphere on the flange (T_EE_HS, markers, LED normals, cone): "
+                        "with a tracker pose, it must stay visible at every frame")
     p.set_defaults(func=_map)
 
     lib = sub.add_parser("library", help="batch work over a folder of trials")

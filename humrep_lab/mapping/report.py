@@ -66,6 +66,7 @@ def result_summary(r: MappingResult) -> dict:
         "evaluations": r.evaluations,
         "solve_seconds": round(r.seconds, 4),
         "clearance": clearance_summary(r),
+        "visibility": visibility_summary(r),
         "tolerance": None if r.tolerance_mm_deg is None else {
             "pos_mm": r.tolerance_mm_deg[0], "rot_deg": r.tolerance_mm_deg[1],
             "exact_peak_vel_utilisation": _per_joint(r.exact_peak_utilisation)},
@@ -85,6 +86,25 @@ def clearance_summary(r: MappingResult) -> dict | None:
                         if np.isfinite(r.min_clearance_m) else None),
             "clear": bool(np.isfinite(r.min_clearance_m)
                           and r.min_clearance_m >= r.scene.margin)}
+
+
+def visibility_summary(r: MappingResult) -> dict | None:
+    """The hemisphere's worst frame for the tracker: visible markers there, the margin (deg,
+    cone minus the angle of the ``min_visible``-th best facing marker) against the required
+    one, the smallest visible count over all frames; None when not checked."""
+    v = r.visibility
+    if v is None:
+        return None
+    k = v.frame
+    req = v.required
+    counts = v.visible_per_frame[np.isfinite(v.margin_per_frame)]
+    return {"frame": k if k >= 0 else None, "time_s": float(r.times[k]) if k >= 0 else None,
+            "visible_markers": v.n_visible if k >= 0 else None, "markers": req.n_markers,
+            "min_visible": req.min_visible,
+            "fewest_visible_markers": int(counts.min()) if len(counts) else None,
+            "min_margin_deg": finite(np.degrees(v.min_margin), 4),
+            "worst_angle_deg": finite(v.worst_angle_deg, 4), "cone_deg": req.cone_deg,
+            "margin_deg": req.margin_deg, "visible": v.visible}
 
 
 def read_warm_start(path: str | Path) -> tuple[np.ndarray, int]:
@@ -132,6 +152,8 @@ def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Pat
                    "max_vel_utilisation": finite(x.max_utilisation, 4),
                    "min_slowdown": finite(x.min_slowdown, 4),
                    "min_clearance_m": finite(x.min_clearance_m, 4),
+                   "min_visibility_margin_deg": (None if x.visibility is None else
+                                                 finite(np.degrees(x.visibility.min_margin), 4)),
                    "reasons": list(x.reasons)}
                   for k, (lab, x) in enumerate(zip(sweep.labels, sweep.results, strict=True))],
         "feasible_toolframes": [k for k, x in enumerate(sweep.results) if x.feasible],
