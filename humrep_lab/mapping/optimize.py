@@ -260,13 +260,16 @@ class _Problem:
         return c if np.isfinite(c) else 1e6
 
     def constraints(self, result: Array, x: Array, grad: Array) -> None:
-        result[:] = _constraints(self._eval(x), 0, 0, self.s)
+        result[:] = _constraints(self._eval(x), 0, 0, self.s)[:len(result)]
 
     def solve(self, x0: Array, max_evals: int, step_scale: float = 1.0) -> Array:
         """COBYLA from x0; ``step_scale`` < 1 for a start already close to the optimum."""
         opt = nlopt.opt(nlopt.LN_COBYLA, 4)
         opt.set_min_objective(self.objective)
-        opt.add_inequality_mconstraint(self.constraints, np.full(N_CONSTRAINTS, 1e-9))
+        # without visibility its column is a constant −1: leave it out, so that COBYLA runs
+        # exactly as it did before the visibility constraint existed
+        n = N_CONSTRAINTS - (self.s.visibility is None)
+        opt.add_inequality_mconstraint(self.constraints, np.full(n, 1e-9))
         opt.set_xtol_abs([self.s.xtol_rad, self.s.xtol_m, self.s.xtol_m, self.s.xtol_m])
         opt.set_initial_step(step_scale * np.array([np.radians(15.0), 0.05, 0.05, 0.05]))
         opt.set_ftol_rel(self.s.ftol_rel)
