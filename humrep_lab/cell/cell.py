@@ -153,15 +153,20 @@ def _number(table: dict, key: str, default: float, where: str, path: Path) -> fl
 _KNOWN = {"name", "floor_z_m", "margin_m", "pedestal", "keep_out", "tracker"}
 
 
-def load_cell(path: str | Path) -> Cell:
-    """Read a cell TOML file (format in the module docstring); errors name the field."""
-    path = Path(path)
+def read_toml(path: Path) -> dict:
+    """A TOML file's tables; a missing or malformed file is an :class:`InputFormatError`."""
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except FileNotFoundError:
         raise InputFormatError("no such file", path=path) from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputFormatError(f"not valid TOML: {exc}", path=path) from None
+
+
+def load_cell(path: str | Path) -> Cell:
+    """Read a cell TOML file (format in the module docstring); errors name the field."""
+    path = Path(path)
+    data = read_toml(path)
     try:
         return _cell_from(data, path)
     except InputFormatError as exc:

@@ -24,7 +24,6 @@ tests).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -257,14 +256,10 @@ def load_hemisphere(path: str | Path, T_R_OT: ArrayLike) -> Visibility:
         min_visible = 4
         margin_deg = 5.0
     """
+    from humrep_lab.cell.cell import read_toml
+
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputFormatError("no such file", path=path) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputFormatError(f"not valid TOML: {exc}", path=path) from None
-    hs = data.get("hemisphere")
+    hs = read_toml(path).get("hemisphere")
     if not isinstance(hs, dict):
         raise InputFormatError("no [hemisphere] table", path=path, field="hemisphere")
     unknown = sorted(set(hs) - _HS_KEYS)
