@@ -65,8 +65,8 @@ _TRANSITIONS: Mapping[EngineState, frozenset[EngineState]] = {
 
 @dataclass(frozen=True)
 class EngineEvent:
-    """One thing the engine did: ``kind`` is state, step_started, step_finished, progress or
-    message."""
+    """One thing the engine did: ``kind`` is state, step_started, step_finished, progress,
+    message or abort_requested (published from the aborting thread, at once)."""
 
     kind: str
     state: EngineState
@@ -267,12 +267,15 @@ class Engine:
         if cancel is not None:
             cancel()
         ctrl = self.instruments.controller
+        sent = "no controller"
         if ctrl is not None:
             try:
                 ctrl.abort()
+                sent = "the controller's ABORT was sent"
             except HumrepError as exc:  # the step will report; the log keeps it
-                self.store.log({"event": "abort_failed", "message": str(exc)})
-        self.store.log({"event": "abort_requested", "message": reason})
+                sent = f"the controller's ABORT FAILED: {exc}"
+        self._publish("abort_requested", step=self.current.name if self.current else "",
+                      message=f"{reason}: {sent}")
 
     def _ask_consent(self, prompt: str, spec: StepSpec) -> None:
         self._set_state(EngineState.WAITING_OPERATOR, prompt)

@@ -140,7 +140,7 @@ class SessionModel:
             changes.update(progress=(float(ev.data.get("done", 0)),
                                      float(ev.data.get("total", 0))),
                            progress_text=ev.message)
-        elif ev.kind == "message":
+        elif ev.kind in ("message", "abort_requested"):
             changes.update(message=ev.message)
         elif ev.kind == "state":
             prompt = ev.message if ev.state is EngineState.WAITING_OPERATOR else ""
