@@ -1,7 +1,8 @@
 """``humrep calibrate frames`` and ``humrep calibrate humerus``.
 
 Both recompute from recorded data (``--captures``, ``--points``) or run against the simulated
-lab (``--sim``: constructed captures with a known truth, see ``calibration/simcapture.py``);
+lab (``--sim``: the FANUC driver on the simulated controller, the simulated Optotrak, see
+``calibration/simlab.py``; the truth errors are computed there, outside the estimators);
 each writes its result file with inputs, settings, residuals and the version, and with
 ``--json`` prints one JSON line. Exit 0 when the calibration is accepted, 1 when it is valid but
 fails a threshold, 2 for bad input (including motion that cannot determine the frames).
@@ -15,43 +16,32 @@ from pathlib import Path
 
 
 def _frames(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from humrep_lab.calibration.capture import read_capture, write_capture
+    from humrep_lab.calibration.capture import read_capture
     from humrep_lab.calibration.frames import FrameSettings
     from humrep_lab.calibration.results import identify_capture, write_frames_result
-    from humrep_lab.fileio import write_json
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    truth = plan = None
+    fs = FrameSettings(joint_offsets=_joints(args.joint_offsets))
     if args.sim:
-        from humrep_lab.calibration.plan import PlanSettings, make_plan, write_programs
-        from humrep_lab.calibration.simcapture import default_truth, simulate_capture
+        from humrep_lab.calibration.plan import PlanSettings
+        from humrep_lab.calibration.simlab import calibrate_frames_sim
 
-        plan = make_plan(PlanSettings(n_stations=args.stations))
-        write_programs(plan, out)
-        truth = default_truth()
-        rng = np.random.default_rng(args.seed)
-        cap = simulate_capture(plan.q, truth, rng, frames_per_station=args.frames_per_station,
-                               noise_m=args.noise_mm * 1e-3)
-        cap_path = write_capture(cap, out / "capture.parquet",
-                                 settings={"noise_mm": args.noise_mm, "seed": args.seed,
-                                           "frames_per_station": args.frames_per_station})
-        write_json(out / "sim_truth.json", {"T_R_OT": truth.T_R_OT, "T_EE_HS": truth.T_EE_HS,
-                                            "joint_offsets": truth.joint_offsets,
-                                            "note": "simulator truth; never read by estimators"})
+        ps = PlanSettings(n_stations=args.stations, dwell_s=args.dwell_s)
+        res, report = calibrate_frames_sim(out, plan_settings=ps, frame_settings=fs,
+                                           noise_m=args.noise_mm * 1e-3, seed=args.seed)
+        n_stations = report["inputs"]["stations"]
     else:
         cap_path = Path(args.captures)
         cap = read_capture(cap_path)
-    res, seconds = identify_capture(cap, FrameSettings(joint_offsets=_joints(args.joint_offsets)))
-    report = write_frames_result(out, res, cap, cap_path, seconds=seconds, plan=plan,
-                                 truth=truth)
+        res, seconds = identify_capture(cap, fs)
+        report = write_frames_result(out, res, cap, cap_path, seconds=seconds)
+        n_stations = cap.n_stations
     line = {"file": str(out / "frames.json"), "accepted": res.accepted,
             "rms_mm": res.rms_m * 1e3, "model_ratio": res.model_ratio,
             **{f"sigma_{k}": v for k, v in res.sigma_summary().items()},
-            "stations": cap.n_stations, "seconds": round(seconds, 4)}
-    for key in ("truth_error_mm", "truth_error_deg"):
+            "stations": n_stations, "seconds": round(report["seconds"], 4)}
+    for key in ("truth_error_mm", "truth_error_deg", "motion_seconds"):
         if key in report:
             line[key] = report[key]
     if args.json:
@@ -62,14 +52,15 @@ def _frames(args: argparse.Namespace) -> int:
         s = res.sigma_summary()
         print(f"frames: {'accepted' if res.accepted else 'REJECTED: ' + '; '.join(res.reasons)}")
         print(f"  marker residual {res.rms_m * 1e3:.3f} mm RMS over {res.n_points} points, "
-              f"{cap.n_stations} stations ({res.model_ratio:.3f}x the scatter at rest)")
+              f"{n_stations} stations ({res.model_ratio:.3f}x the scatter at rest)")
         print(f"  T_R_OT  ± {s['T_R_OT_mm']:.3f} mm / {s['T_R_OT_deg']:.4f} deg (1 sigma)")
         print(f"  T_EE_HS ± {s['T_EE_HS_mm']:.3f} mm / {s['T_EE_HS_deg']:.4f} deg (1 sigma)")
-        if truth is not None:
+        if "truth_error_mm" in report:
             print(f"  vs simulator truth: T_R_OT {report['truth_error_mm']['T_R_OT']:.3f} mm "
                   f"{report['truth_error_deg']['T_R_OT']:.4f} deg, T_EE_HS "
                   f"{report['truth_error_mm']['T_EE_HS']:.3f} mm "
-                  f"{report['truth_error_deg']['T_EE_HS']:.4f} deg")
+                  f"{report['truth_error_deg']['T_EE_HS']:.4f} deg "
+                  f"({report['motion_seconds']:.1f} s on the simulated robot)")
         print(f"  wrote {out / 'frames.json'}")
     return 0 if res.accepted else 1
 
@@ -107,9 +98,6 @@ def _read_frames_json(path: Path):
 
 
 def _humerus(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from humrep_lab import __version__
     from humrep_lab.calibration.humerus import (
         HumerusSettings,
         calibrate_humerus,
@@ -117,56 +105,37 @@ def _humerus(args: argparse.Namespace) -> int:
         read_mapped_tool_frame,
         read_points,
         remap_warm_start,
-        write_points,
     )
-    from humrep_lab.calibration.results import sha256
+    from humrep_lab.calibration.results import humerus_report, write_humerus_result
     from humrep_lab.errors import InputFormatError
-    from humrep_lab.fileio import json_safe, write_json
-    from humrep_lab.motion.formats.seed import write_tool_frames
+    from humrep_lab.fileio import json_safe
 
-    if args.live:
-        raise InputFormatError("live digitizing needs the tracker driver or simulator with a "
-                               "probe, which is not available yet", field="--live",
-                               expected="--points FILE or --sim")
+    if args.live and not args.sim:
+        raise InputFormatError("live digitizing on the lab's tracker runs in a session (the "
+                               "session engine calls calibration.results.digitize_humerus_live)"
+                               "; here only against the simulated lab", field="--live",
+                               expected="--live --sim, or --points FILE")
+    if args.sim and not args.live:
+        raise InputFormatError("--sim digitizes live on the simulated lab", field="--sim",
+                               expected="--live --sim")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     settings = HumerusSettings(side=args.side)
-    X = cov_X = bone = None
+    X = cov_X = None
     if args.frames:
         X, cov_X = _read_frames_json(Path(args.frames))
     if args.sim:
-        from humrep_lab.calibration.simcapture import (
-            default_humerus,
-            default_truth,
-            simulate_digitizing,
-        )
-        from humrep_lab.robot import fk, m20ia
+        from humrep_lab.calibration.simlab import digitize_humerus_sim
 
-        truth = default_truth()
-        bone = default_humerus()
-        if X is None:
-            X = truth.T_EE_HS
-        q = np.radians([0.0, 10.0, -20.0, 0.0, 30.0, 0.0])
-        T_OT_HS = np.linalg.inv(truth.T_R_OT) @ fk(m20ia(), q) @ truth.T_EE_HS
-        labels, tips = simulate_digitizing(bone, np.random.default_rng(args.seed),
-                                           T_OT_HS=T_OT_HS)
-        pts_path = write_points(out / "points.csv", labels, tips,
-                                np.repeat(T_OT_HS[None], len(tips), axis=0))
+        res, report = digitize_humerus_sim(out, T_EE_HS=X, cov_T_EE_HS=cov_X, seed=args.seed,
+                                           settings=settings, frames=args.frames)
     else:
         pts_path = Path(args.points)
-    pts = read_points(pts_path)
-    res = calibrate_humerus(pts["head"], pts["medial"], pts["lateral"], T_EE_HS=X,
-                            cov_T_EE_HS=cov_X, settings=settings)
-    report = {"kind": "humerus calibration", "humrep_lab_version": __version__,
-              "inputs": {"points": str(pts_path), "sha256": sha256(pts_path),
-                         "frames": args.frames, "counts": {k: len(v) for k, v in pts.items()}},
-              **res.to_dict()}
-    if bone is not None:
-        from humrep_lab.calibration.frames import frame_errors
-
-        e = frame_errors(res.T_HS_H, bone.T_HS_H)
-        report["truth_error_mm"] = e[0] * 1e3
-        report["truth_error_deg"] = float(np.degrees(e[1]))
+        pts = read_points(pts_path)
+        res = calibrate_humerus(pts["head"], pts["medial"], pts["lateral"], T_EE_HS=X,
+                                cov_T_EE_HS=cov_X, settings=settings)
+        report = humerus_report(res, pts_path, {k: len(v) for k, v in pts.items()},
+                                frames=args.frames)
     if args.mapping:
         T_mapped, _ = read_mapped_tool_frame(args.mapping)
         if res.T_EE_H is None:
@@ -179,9 +148,7 @@ def _humerus(args: argparse.Namespace) -> int:
             if args.remap:
                 cmp["remap"] = remap_warm_start(args.mapping, res.T_EE_H, trial=args.trial)
         report["mapped_toolframe_check"] = cmp
-    write_json(out / "humerus.json", report)
-    if res.T_EE_H is not None:
-        write_tool_frames(out / "toolframe.csv", res.T_EE_H[None])
+    write_humerus_result(out, res, report)
     if args.json:
         line = {"file": str(out / "humerus.json"), "accepted": res.accepted,
                 "head_radius_mm": res.head.radius * 1e3, "head_rms_mm": res.head.rms * 1e3,
@@ -226,17 +193,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--json", action="store_true", help="print one JSON line")
     f.add_argument("--joint-offsets", metavar="J,J,...", default=None,
                    help="also identify these joints' zero offsets (2..5) where the data can")
-    f.add_argument("--noise-mm", type=float, default=0.1, help="--sim: marker noise, mm")
+    f.add_argument("--noise-mm", type=float, default=0.1,
+                   help="--sim: the simulated tracker's marker noise, mm 3D RMS")
     f.add_argument("--seed", type=int, default=0, help="--sim: random seed")
     f.add_argument("--stations", type=int, default=16, help="--sim: plan stations")
-    f.add_argument("--frames-per-station", type=int, default=50,
-                   help="--sim: tracker frames per station")
+    f.add_argument("--dwell-s", type=float, default=1.0,
+                   help="--sim: rest at each station, s (the tracker captures at 100 Hz)")
     f.set_defaults(func=_frames)
     h = csub.add_parser("humerus", help="digitized humerus → GH centre, humerus and tool frame")
     src = h.add_mutually_exclusive_group(required=True)
     src.add_argument("--points", metavar="FILE", help="digitized points (CSV)")
     src.add_argument("--live", action="store_true", help="guided live digitizing")
-    src.add_argument("--sim", action="store_true", help="a constructed bone")
+    h.add_argument("--sim", action="store_true",
+                   help="with --live: on the simulated lab (the simulated operator digitizes "
+                        "a true humerus on the flange)")
     h.add_argument("--out", required=True, metavar="DIR")
     h.add_argument("--frames", metavar="FRAMES.json",
                    help="the frames calibration (T_EE_HS and its covariance)")

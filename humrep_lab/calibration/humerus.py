@@ -131,10 +131,9 @@ class CollectSettings:
     probe: str = "probe"                 # rigid-body names in the tracker
     hemisphere: str = "hemisphere"
     surface_spacing_m: float = 0.001     # surface (head): a new point this far from the last
-    steady_m: float = 0.0005             # landmark: tip within this of its mean ...
-    steady_frames: int = 20              # ... over this many frames gives one point
-    poll_s: float = 0.05
-    timeout_s: float = 600.0
+    steady_frames: int = 20              # landmark: one point per this many held frames ...
+    steady_m: float = 0.0003             # ... whose two halves' mean tips are this close
+    timeout_s: float = 600.0             # host time per landmark
 
 
 def collect_points(tracker, session: DigitizingSession, landmark: str, count: int, *,
@@ -144,53 +143,35 @@ def collect_points(tracker, session: DigitizingSession, landmark: str, count: in
 
     Every frame with both the probe and the hemisphere determined gives a tip in HS
     (``T_OT_HS⁻¹ · T_OT_probe · tip_offset_m``; the tip offset from the probe's pivot
-    calibration, m). The head is a surface: a point is kept whenever the tip has moved
-    ``surface_spacing_m`` from the last kept one (stroke the probe over the head). An epicondyle
-    is a landmark: a point is the mean of ``steady_frames`` consecutive tips all within
-    ``steady_m`` of it (hold the probe still, lift, touch again). ``on_status(list of
-    LandmarkStatus)`` is called after each kept point. Returns the number collected; stops at
-    ``timeout_s`` (host time) with fewer.
+    calibration, m), read by the probe's collection loop
+    (:func:`instruments.optotrak.probe.collect_tips` with the hemisphere as reference). The
+    head is a surface: a point whenever the tip has moved ``surface_spacing_m`` from the last
+    one (stroke the probe over the head). An epicondyle is a landmark: a point is the mean of
+    ``steady_frames`` consecutive tips that do not drift (hold the probe still, lift, touch
+    again). ``on_status(list of LandmarkStatus)`` is called after each kept point. Returns the
+    number collected; stops after ``timeout_s`` (host time) with fewer.
     """
     import time as _time
 
+    from instruments.optotrak.probe import collect_tips, landmark_picker, surface_picker
+
+    if landmark not in LANDMARKS:
+        raise CalibrationError(f"unknown landmark {landmark!r} (expected one of "
+                               f"{', '.join(LANDMARKS)})")
     s = settings or CollectSettings()
-    tip = np.append(np.asarray(tip_offset_m, dtype=float), 1.0)
-    got = 0
-    last: Array | None = None
-    window: list[Array] = []
+    pick = (surface_picker(None, s.surface_spacing_m) if landmark == "head"
+            else landmark_picker(s.steady_frames, s.steady_m))
+
+    def keep(point: Array) -> None:
+        session.add(landmark, point)
+        if on_status is not None:
+            on_status(session.status())
+
     deadline = _time.monotonic() + s.timeout_s
-    while got < count and _time.monotonic() < deadline:
-        for f in tracker.get_frames(s.poll_s):
-            pb, hs = f.bodies.get(s.probe), f.bodies.get(s.hemisphere)
-            if pb is None or hs is None:
-                window.clear()
-                continue
-            T_p, T_h = np.asarray(pb.T_OT_body), np.asarray(hs.T_OT_body)
-            if not (np.isfinite(T_p).all() and np.isfinite(T_h).all()):
-                window.clear()
-                continue
-            x = to_hemisphere((T_p @ tip)[:3], T_h)[0]
-            point = None
-            if landmark == "head":
-                if last is None or np.linalg.norm(x - last) >= s.surface_spacing_m:
-                    point = x
-            else:
-                window.append(x)
-                W = np.asarray(window[-s.steady_frames:])
-                if len(W) == s.steady_frames:
-                    m = W.mean(axis=0)
-                    if np.linalg.norm(W - m, axis=1).max() <= s.steady_m:
-                        point = m
-                        window.clear()
-            if point is not None:
-                session.add(landmark, point)
-                last = point
-                got += 1
-                if on_status is not None:
-                    on_status(session.status())
-                if got >= count:
-                    break
-    return got
+    got = collect_tips(tracker, s.probe, np.asarray(tip_offset_m, dtype=float), pick,
+                       max_points=count, stop=lambda: _time.monotonic() > deadline,
+                       reference=s.hemisphere, idle_timeout_s=s.timeout_s, on_point=keep)
+    return len(got.points_m)
 
 
 def to_hemisphere(tip_OT: ArrayLike, T_OT_HS: ArrayLike) -> Array:

@@ -4,7 +4,9 @@
 ``RobotStateSource`` at lab time (``SimClock``), runs the FK, and places the markers of
 
 * the hemisphere body on the flange: ``T_OT_HS = inv(T_R_OT) · T_R_EE(q) · T_EE_HS``,
-* the digitizing probe, when a probe path (``T_OT_probe`` over lab time) is given,
+* the digitizing probe, when a probe path (``T_OT_probe`` over lab time) is given, or held by
+  the simulated operator (:class:`SimOperator`) on a true humerus (:class:`SimHumerus`) clamped
+  to the flange, stroking its head or touching an epicondyle when prompted,
 
 in the tracker frame ``OT`` (camera at the origin, looking along −z: markers in front have
 z < 0, as in NDI's emulator). Per frame: isotropic 3D noise (``noise_rms_m``, default 0.1 mm
@@ -144,6 +146,118 @@ class SwayingRobot:
 
 
 @dataclass(frozen=True, eq=False)
+class SimHumerus:
+    """A true humerus clamped to the flange, in the hemisphere frame HS (m, ground truth).
+
+    ``T_HS_H``: the ISB humerus frame (origin at the head centre, z proximal, y anterior);
+    ``EM_H``/``EL_H``: the medial and lateral epicondyles in H (right arm: medial is −x)."""
+
+    T_HS_H: np.ndarray
+    head_radius_m: float = 0.024
+    EM_H: np.ndarray = field(default_factory=lambda: np.array([-0.031, 0.0, -0.30]))
+    EL_H: np.ndarray = field(default_factory=lambda: np.array([0.031, 0.0, -0.30]))
+
+    def landmark_HS(self, name: str) -> np.ndarray:
+        """``head`` (its centre), ``medial`` or ``lateral`` in HS (m)."""
+        p = {"head": np.zeros(3), "medial": self.EM_H, "lateral": self.EL_H}[name]
+        return self.T_HS_H[:3, :3] @ p + self.T_HS_H[:3, 3]
+
+
+def default_humerus() -> SimHumerus:
+    """The bone along the flange axis beyond the hemisphere (epicondyles ~0.1 m, head centre
+    0.4 m out), turned a little."""
+    return SimHumerus(T_HS_H=make_pose(exp_so3([0.1, -0.2, 0.3]), [0.01, -0.02, 0.40]))
+
+
+HEAD_POLE_H = np.array([-0.5, 0.0, math.sqrt(0.75)])
+"""The head's articular pole in H (up and medial, right arm): the centre of what is stroked."""
+
+
+class SimOperator:
+    """The simulated operator's probe tip, in HS over lab time, doing what it is prompted to.
+
+    :meth:`go` (``head``, ``medial``, ``lateral``; anything else puts the probe down) starts a
+    task at the lab time of the call. ``head``: the tip strokes the articular cap about
+    :data:`HEAD_POLE_H` (polar angle swinging 0..``cap_deg`` every ``sweep_s``, azimuth a turn
+    every ``turn_s``: about 25 mm/s at the rim). An epicondyle: touch for ``touch_s`` (each
+    touch a little off the landmark, ``touch_sigma_m`` per coordinate), lift ``lift_m`` away and
+    back in ``lift_s``, repeat. Before the first prompt the probe is out of view (NaN)."""
+
+    def __init__(self, bone: SimHumerus, *, cap_deg: float = 60.0, sweep_s: float = 3.0,
+                 turn_s: float = 5.3, touch_s: float = 0.6, lift_s: float = 0.4,
+                 lift_m: float = 0.015, touch_sigma_m: float = 2e-4, seed: int = 7) -> None:
+        self.bone = bone
+        self.cap, self.sweep_s, self.turn_s = math.radians(cap_deg), sweep_s, turn_s
+        self.touch_s, self.lift_s, self.lift_m = touch_s, lift_s, lift_m
+        self._offsets = np.random.default_rng(seed).normal(0.0, touch_sigma_m, (512, 3))
+        self.clock: SimClock | None = None      # bound by the tracker that sees it
+        self._tasks: list[tuple[float, str]] = []
+        self._lock = threading.Lock()
+
+    def go(self, task: str) -> None:
+        """Start ``task`` now (lab time of the bound clock)."""
+        if self.clock is None:
+            raise TrackerStateError("the simulated operator is not in a running simulated lab")
+        with self._lock:
+            self._tasks.append((self.clock.now(), task))
+
+    def tip_HS(self, t_lab: np.ndarray) -> np.ndarray:
+        """Tip positions (N, 3) in HS (m) at lab times (NaN where the probe is put down)."""
+        t = np.asarray(t_lab, float).reshape(-1)
+        out = np.full((len(t), 3), np.nan)
+        with self._lock:
+            tasks = list(self._tasks)
+        if not tasks:
+            return out
+        starts = np.array([a for a, _ in tasks])
+        k = np.searchsorted(starts, t, side="right") - 1
+        for j, (t0, task) in enumerate(tasks):
+            sel = k == j
+            if sel.any():
+                out[sel] = self._task(task, t[sel] - t0)
+        return out
+
+    def _task(self, task: str, tau: np.ndarray) -> np.ndarray:
+        b = self.bone
+        R, o = b.T_HS_H[:3, :3], b.T_HS_H[:3, 3]
+        if task == "head":
+            pole = HEAD_POLE_H
+            e1 = np.cross(pole, [0.0, 1.0, 0.0])
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(pole, e1)
+            th = 0.5 * self.cap * (1.0 - np.cos(2 * np.pi * tau / self.sweep_s))
+            ph = 2 * np.pi * tau / self.turn_s
+            d = (np.cos(th)[:, None] * pole + (np.sin(th) * np.cos(ph))[:, None] * e1
+                 + (np.sin(th) * np.sin(ph))[:, None] * e2)
+            return (b.head_radius_m * d) @ R.T + o
+        if task in ("medial", "lateral"):
+            p = b.EM_H if task == "medial" else b.EL_H
+            away = np.sign(p[0]) * np.array([1.0, 0.0, 0.0])     # outward from the bone
+            cycle = self.touch_s + self.lift_s
+            n = np.floor(tau / cycle).astype(int)
+            u = tau - n * cycle
+            lift = np.where(u < self.touch_s, 0.0,
+                            np.sin(np.pi * (u - self.touch_s) / self.lift_s) * self.lift_m)
+            pts = p + self._offsets[n % len(self._offsets)] + lift[:, None] * away
+            return pts @ R.T + o
+        return np.full((len(tau), 3), np.nan)
+
+
+def facing_probe(tip_OT: np.ndarray, tip_probe_m: np.ndarray) -> np.ndarray:
+    """Probe poses (N, 4, 4) with the tip at ``tip_OT`` (N, 3) and the markers (+z) facing the
+    camera, as an operator holds it; NaN where the tip is NaN."""
+    p = np.asarray(tip_OT, float).reshape(-1, 3)
+    ok = np.isfinite(p).all(axis=1)
+    T = np.full((len(p), 4, 4), np.nan)
+    z = -p[ok] / np.linalg.norm(p[ok], axis=1, keepdims=True)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    R = np.stack([x, np.cross(z, x), z], axis=-1)
+    T[ok] = make_pose(R, p[ok] - R @ np.asarray(tip_probe_m, float))
+    return T
+
+
+@dataclass(frozen=True, eq=False)
 class SimScene:
     """The simulated cell as the tracker sees it (ground truth)."""
 
@@ -153,6 +267,8 @@ class SimScene:
     probe: MarkerBody | None = None
     tip_probe_m: np.ndarray | None = None
     probe_path: ProbePath | None = None
+    humerus: SimHumerus | None = None        # the true bone on the flange (digitizing)
+    operator: SimOperator | None = None      # moves the probe over the bone when prompted
 
     @property
     def bodies(self) -> tuple[MarkerBody, ...]:
@@ -169,6 +285,15 @@ class SimScene:
     @property
     def n_markers(self) -> int:
         return sum(len(b.markers_m) for b in self.bodies)
+
+
+def operator_scene(**kw) -> SimScene:
+    """The default scene plus the probe in the simulated operator's hand and the true humerus
+    (:func:`default_humerus`) on the flange: the operator digitizes when prompted
+    (``scene.operator.go(landmark)``)."""
+    probe, tip = probe_body()
+    bone = kw.pop("humerus", None) or default_humerus()
+    return SimScene(probe=probe, tip_probe_m=tip, humerus=bone, operator=SimOperator(bone), **kw)
 
 
 def digitizing_scene(**kw) -> SimScene:
@@ -230,6 +355,8 @@ class SimulatedTracker:
         self._blackouts: list[tuple[float, float]] = []
         self._lock = threading.Lock()
         self.truth = SimTruth(self)
+        if self.scene.operator is not None:
+            self.scene.operator.clock = clock
 
     # --- knobs at run time ---
     def blackout(self, duration_s: float, start_s: float | None = None) -> None:
@@ -292,17 +419,23 @@ class SimulatedTracker:
         q = np.array([self.robot.true_joints_at(float(t)) for t in t_lab]).reshape(-1, 6)
         return inv(self.scene.T_R_OT) @ fk(self.model, q) @ self.scene.T_EE_HS
 
-    def _T_OT_probe(self, t_lab: np.ndarray) -> np.ndarray:
-        if self.scene.probe_path is None:
+    def _T_OT_probe(self, t_lab: np.ndarray, T_OT_HS: np.ndarray | None = None) -> np.ndarray:
+        sc = self.scene
+        if sc.operator is not None:         # the tip on the bone, which moves with the robot
+            T = self._T_OT_HS(t_lab) if T_OT_HS is None else T_OT_HS
+            tip = sc.operator.tip_HS(t_lab)
+            return facing_probe(np.einsum("nij,nj->ni", T[:, :3, :3], tip) + T[:, :3, 3],
+                                sc.tip_probe_m)
+        if sc.probe_path is None:
             return np.full((len(t_lab), 4, 4), np.nan)
-        return np.asarray(self.scene.probe_path(t_lab), float).reshape(-1, 4, 4)
+        return np.asarray(sc.probe_path(t_lab), float).reshape(-1, 4, 4)
 
     def _frames(self, numbers: np.ndarray) -> list[TrackerFrame]:
         ts, k = self._ts, self.knobs
         t_lab = self.truth.lab_time(numbers, ts.frame_rate_hz)
         poses = [self._T_OT_HS(t_lab)]
         if self.scene.probe is not None:
-            poses.append(self._T_OT_probe(t_lab))
+            poses.append(self._T_OT_probe(t_lab, poses[0]))
         P, Nrm = [], []
         for body, T in zip(self.scene.bodies, poses, strict=True):
             P.append(np.einsum("nij,kj->nki", T[:, :3, :3], body.markers_m) + T[:, None, :3, 3])
