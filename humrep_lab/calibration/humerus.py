@@ -130,9 +130,11 @@ class CollectSettings:
 
     probe: str = "probe"                 # rigid-body names in the tracker
     hemisphere: str = "hemisphere"
-    surface_spacing_m: float = 0.001     # surface (head): a new point this far from the last
+    surface_spacing_m: float = 0.002     # surface (head): a new point this far from the last
+                                         # (well above the tip noise, ~0.5 mm 3D)
     steady_frames: int = 20              # landmark: one point per this many held frames ...
     steady_m: float = 0.0003             # ... whose two halves' mean tips are this close
+    steady_scatter_m: float = 0.001      # ... and whose tips scatter at most this (RMS)
     timeout_s: float = 600.0             # host time per landmark
 
 
@@ -160,7 +162,7 @@ def collect_points(tracker, session: DigitizingSession, landmark: str, count: in
                                f"{', '.join(LANDMARKS)})")
     s = settings or CollectSettings()
     pick = (surface_picker(None, s.surface_spacing_m) if landmark == "head"
-            else landmark_picker(s.steady_frames, s.steady_m))
+            else landmark_picker(s.steady_frames, s.steady_m, s.steady_scatter_m))
 
     def keep(point: Array) -> None:
         session.add(landmark, point)

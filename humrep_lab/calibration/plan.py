@@ -248,26 +248,38 @@ def check_plan(plan: CalibrationPlan, frame_settings: FrameSettings | None = Non
                 f"{fs.max_sigma_translation_m * 1e3:g} mm / {fs.max_sigma_rotation_deg:g} deg)")
 
 
+def _position(k: int, q: Array, s: PlanSettings, comment: str):
+    from instruments.fanuc.tp import JointPosition
+
+    j = np.degrees(urdf_to_fanuc(q))
+    return JointPosition(index=k, joints_deg=tuple(float(v) for v in np.round(j, 6)),
+                         uframe=s.uframe, utool=s.utool, comment=comment)
+
+
+def move_program(q: ArrayLike, name: str, comment: str, settings: PlanSettings | None = None):
+    """A TP program of one FINE joint move to ``q`` (6,) rad URDF at ``init_speed_percent``
+    (the plan's INIT; also the move to the digitizing pose)."""
+    from instruments.fanuc.tp import Instruction, Motion, TPProgram
+
+    s = settings or PlanSettings()
+    frames = (Instruction(f"UTOOL_NUM={s.utool}"), Instruction(f"UFRAME_NUM={s.uframe}"))
+    return TPProgram(name=name, comment=comment,
+                     body=(*frames, Motion("J", 1, float(s.init_speed_percent), "%", None)),
+                     positions={1: _position(1, np.asarray(q, dtype=float), s, comment)})
+
+
 def to_programs(plan: CalibrationPlan):  # -> tuple[TPProgram, TPProgram]
     """(main, init) TP programs: INIT moves to the first station; the main program visits every
     station with a FINE joint move at ``speed_percent`` and waits ``dwell_s`` there."""
-    from instruments.fanuc.tp import Instruction, JointPosition, Motion, TPProgram
+    from instruments.fanuc.tp import Instruction, Motion, TPProgram
 
     s = plan.settings
     frames = (Instruction(f"UTOOL_NUM={s.utool}"), Instruction(f"UFRAME_NUM={s.uframe}"))
-
-    def pos(k: int, q: Array) -> JointPosition:
-        j = np.degrees(urdf_to_fanuc(q))
-        return JointPosition(index=k, joints_deg=tuple(float(v) for v in np.round(j, 6)),
-                             uframe=s.uframe, utool=s.utool, comment=f"station {k - 1}")
-
-    init = TPProgram(name=f"{s.name}_INIT", comment="move to calibration start",
-                     body=(*frames, Motion("J", 1, float(s.init_speed_percent), "%", None)),
-                     positions={1: pos(1, plan.q[0])})
+    init = move_program(plan.q[0], f"{s.name}_INIT", "move to calibration start", s)
     body: list = list(frames)
     positions = {}
     for k, q in enumerate(plan.q, start=1):
-        positions[k] = pos(k, q)
+        positions[k] = _position(k, q, s, f"station {k - 1}")
         body.append(Motion("J", k, float(s.speed_percent), "%", None))
         body.append(Instruction(f"WAIT {s.dwell_s:.2f}(sec)"))
     main = TPProgram(name=s.name, comment="frame calibration", body=tuple(body),

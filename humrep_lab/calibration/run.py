@@ -103,6 +103,36 @@ def _idle(controller, deadline: float, what: str) -> bool:
     return False
 
 
+def move_to(controller, q, out_dir: str | Path, *, name: str, confirm: bool,
+            settings: RunSettings | None = None, timeout_s: float = 120.0) -> None:
+    """Move the robot to ``q`` (6,) rad URDF: write, validate, upload (read-back verified) and
+    run a one-move program ``name`` (:func:`plan.move_program`), wait until idle (abort on any
+    error). For the digitizing pose."""
+    from instruments.fanuc.ls import save_ls
+
+    from humrep_lab.calibration.plan import move_program
+
+    s = settings or RunSettings()
+    if not confirm:
+        raise CalibrationError("moving the robot: confirm=True is required")
+    prog = move_program(q, name, "move to the digitizing pose")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    path = save_ls(prog, out / f"{name}.LS")
+    up = controller.upload(path)
+    if not up.verified:
+        raise CalibrationError(f"upload of {path.name} to {up.device} was not verified "
+                               "(read-back differs)")
+    deadline = time.monotonic() + timeout_s
+    try:
+        controller.run(prog.name, confirm=confirm)
+        while not _idle(controller, deadline, prog.name):
+            time.sleep(s.poll_s)
+    except BaseException:
+        controller.abort()
+        raise
+
+
 def run_plan(controller, tracker, plan: CalibrationPlan, out_dir: str | Path, *,
              confirm: bool, tracker_settings, settings: RunSettings | None = None
              ) -> FrameCapture:

@@ -109,13 +109,20 @@ def digitize_humerus_sim(out_dir: str | Path, *, T_EE_HS=None, cov_T_EE_HS=None,
     from humrep_lab.calibration.frames import frame_errors
     from humrep_lab.calibration.results import digitize_humerus_live
 
+    from humrep_lab.calibration.humerus import CollectSettings
+    from humrep_lab.calibration.plan import PlanSettings
+    from humrep_lab.calibration.run import move_to
+
     out = Path(out_dir)
     with open_sim_lab(noise_m=noise_m, seed=seed) as s:
         scene = s.tracker.truth.scene
+        move_to(s.controller, np.radians(PlanSettings().home_deg), out, name="HUMREP_DIG",
+                confirm=True)            # the hemisphere and the bone facing the camera
         res, report = digitize_humerus_live(
             s.tracker, out, T_EE_HS=T_EE_HS, cov_T_EE_HS=cov_T_EE_HS,
             tip_offset_m=scene.tip_probe_m, settings=settings, on_status=on_status,
-            on_prompt=scene.operator.go, tracker_settings=s.tracker_settings, frames=frames)
+            on_prompt=scene.operator.go, tracker_settings=s.tracker_settings, frames=frames,
+            collect_settings=CollectSettings(timeout_s=60.0))
     bone = scene.humerus
     e = frame_errors(res.T_HS_H, bone.T_HS_H)
     report["truth_error_mm"] = e[0] * 1e3

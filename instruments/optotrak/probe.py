@@ -131,10 +131,13 @@ def surface_picker(rate_hz: float | None = 20.0, min_spacing_m: float = 0.0) -> 
     return pick
 
 
-def landmark_picker(steady_frames: int = 20, steady_m: float = 3e-4) -> Picker:
+def landmark_picker(steady_frames: int = 20, steady_m: float = 3e-4,
+                    max_scatter_m: float = 1e-3) -> Picker:
     """A point per held touch: the mean tip of ``steady_frames`` consecutive determined frames
-    whose first and second halves' means are within ``steady_m`` (the probe is not moving;
-    a drift test on means, so the tracker's per-frame noise does not count against it)."""
+    whose first and second halves' means are within ``steady_m`` (not drifting: a test on
+    means, so the tracker's per-frame noise hardly counts against it) and whose RMS distance
+    from their mean is at most ``max_scatter_m`` (not swinging through a turning point, e.g.
+    the top of a lift, where the halves' means agree)."""
     if steady_frames < 2:
         raise TrackerError(f"collecting landmarks: steady_frames = {steady_frames} (expected "
                            ">= 2)")
@@ -150,10 +153,12 @@ def landmark_picker(steady_frames: int = 20, steady_m: float = 3e-4) -> Picker:
         if len(window) < steady_frames:
             return None
         W = np.asarray(window)
-        if np.linalg.norm(W[:h].mean(axis=0) - W[h:].mean(axis=0)) > steady_m:
+        m = W.mean(axis=0)
+        if (np.linalg.norm(W[:h].mean(axis=0) - W[h:].mean(axis=0)) > steady_m
+                or np.sqrt(np.mean(np.sum((W - m)**2, axis=1))) > max_scatter_m):
             return None
         window.clear()
-        return W.mean(axis=0)
+        return m
     return pick
 
 
@@ -173,13 +178,14 @@ def collect_surface_points(tracker: Tracker, probe: str, tip_probe_m: np.ndarray
 
 def collect_landmark_points(tracker: Tracker, probe: str, tip_probe_m: np.ndarray, *,
                             steady_frames: int = 20, steady_m: float = 3e-4,
-                            max_points: int | None = None, max_seconds: float | None = None,
+                            max_scatter_m: float = 1e-3, max_points: int | None = None, max_seconds: float | None = None,
                             stop: threading.Event | Callable[[], bool] | None = None,
                             reference: str | None = None, idle_timeout_s: float = 2.0,
                             on_point: Callable[[np.ndarray], None] | None = None,
                             ) -> CollectedPoints:
     """Collect landmark touches (held probe, see :func:`landmark_picker`) from a started
     ``tracker`` (stop conditions of :func:`collect_tips`)."""
-    return collect_tips(tracker, probe, tip_probe_m, landmark_picker(steady_frames, steady_m),
+    return collect_tips(tracker, probe, tip_probe_m, landmark_picker(steady_frames, steady_m,
+                                                                  max_scatter_m),
                         max_points=max_points, max_seconds=max_seconds, stop=stop,
                         reference=reference, idle_timeout_s=idle_timeout_s, on_point=on_point)

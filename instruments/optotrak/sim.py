@@ -179,12 +179,12 @@ class SimOperator:
     :meth:`go` (``head``, ``medial``, ``lateral``; anything else puts the probe down) starts a
     task at the lab time of the call. ``head``: the tip strokes the articular cap about
     :data:`HEAD_POLE_H` (polar angle swinging 0..``cap_deg`` every ``sweep_s``, azimuth a turn
-    every ``turn_s``: about 25 mm/s at the rim). An epicondyle: touch for ``touch_s`` (each
+    every ``turn_s``: about 50 mm/s at the rim). An epicondyle: touch for ``touch_s`` (each
     touch a little off the landmark, ``touch_sigma_m`` per coordinate), lift ``lift_m`` away and
     back in ``lift_s``, repeat. Before the first prompt the probe is out of view (NaN)."""
 
-    def __init__(self, bone: SimHumerus, *, cap_deg: float = 60.0, sweep_s: float = 3.0,
-                 turn_s: float = 5.3, touch_s: float = 0.6, lift_s: float = 0.4,
+    def __init__(self, bone: SimHumerus, *, cap_deg: float = 60.0, sweep_s: float = 2.0,
+                 turn_s: float = 2.7, touch_s: float = 0.6, lift_s: float = 0.4,
                  lift_m: float = 0.015, touch_sigma_m: float = 2e-4, seed: int = 7) -> None:
         self.bone = bone
         self.cap, self.sweep_s, self.turn_s = math.radians(cap_deg), sweep_s, turn_s
