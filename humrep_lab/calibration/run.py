@@ -108,9 +108,8 @@ def move_to(controller, q, out_dir: str | Path, *, name: str, confirm: bool,
     """Move the robot to ``q`` (6,) rad URDF: write, validate, upload (read-back verified) and
     run a one-move program ``name`` (:func:`plan.move_program`), wait until idle (abort on any
     error). For the digitizing pose."""
-    from instruments.fanuc.ls import save_ls
-
     from humrep_lab.calibration.plan import move_program
+    from instruments.fanuc.ls import save_ls
 
     s = settings or RunSettings()
     if not confirm:

@@ -107,10 +107,9 @@ def digitize_humerus_sim(out_dir: str | Path, *, T_EE_HS=None, cov_T_EE_HS=None,
     Errors against the true humerus frame are added afterwards (``truth_error_mm``/``deg`` of
     ``T_HS_H``, and ``truth_error_T_EE_H_mm_deg`` when there is a tool frame)."""
     from humrep_lab.calibration.frames import frame_errors
-    from humrep_lab.calibration.results import digitize_humerus_live
-
     from humrep_lab.calibration.humerus import CollectSettings
     from humrep_lab.calibration.plan import PlanSettings
+    from humrep_lab.calibration.results import digitize_humerus_live
     from humrep_lab.calibration.run import move_to
 
     out = Path(out_dir)

@@ -178,7 +178,8 @@ def collect_surface_points(tracker: Tracker, probe: str, tip_probe_m: np.ndarray
 
 def collect_landmark_points(tracker: Tracker, probe: str, tip_probe_m: np.ndarray, *,
                             steady_frames: int = 20, steady_m: float = 3e-4,
-                            max_scatter_m: float = 1e-3, max_points: int | None = None, max_seconds: float | None = None,
+                            max_scatter_m: float = 1e-3, max_points: int | None = None,
+                            max_seconds: float | None = None,
                             stop: threading.Event | Callable[[], bool] | None = None,
                             reference: str | None = None, idle_timeout_s: float = 2.0,
                             on_point: Callable[[np.ndarray], None] | None = None,
