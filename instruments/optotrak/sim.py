@@ -436,34 +436,19 @@ class SimulatedTracker:
         poses = [self._T_OT_HS(t_lab)]
         if self.scene.probe is not None:
             poses.append(self._T_OT_probe(t_lab, poses[0]))
-        P, Nrm = [], []
-        for body, T in zip(self.scene.bodies, poses, strict=True):
-            P.append(np.einsum("nij,kj->nki", T[:, :3, :3], body.markers_m) + T[:, None, :3, 3])
-            Nrm.append(np.einsum("nij,kj->nki", T[:, :3, :3], body.normals))
-        P, Nrm = np.concatenate(P, axis=1), np.concatenate(Nrm, axis=1)
-        n, m_phys = P.shape[:2]
-        m = ts.n_markers
-        to_cam = -P / np.linalg.norm(P, axis=-1, keepdims=True)
-        seen = (np.einsum("nki,nki->nk", Nrm, to_cam) >= math.cos(math.radians(
-            k.visibility_cone_deg))) & (P[..., 2] < 0) & np.isfinite(P).all(-1)
-        if k.dropout_prob > 0:
-            seen &= self.rng.random((n, m_phys)) >= k.dropout_prob
         with self._lock:
+            dark = np.zeros(len(t_lab), dtype=bool)
             for a, b in self._blackouts:
-                seen[(t_lab >= a) & (t_lab < b)] = False
-        noisy = P + self.rng.normal(0.0, k.noise_rms_m / math.sqrt(3.0), P.shape)
+                dark |= (t_lab >= a) & (t_lab < b)
+        Xp = observe_markers(poses, self.scene.bodies, k, self.rng, dark=dark)
+        n, m_phys = Xp.shape[:2]
+        m = ts.n_markers
         X = np.full((n, m, 3), np.nan)
         cut = min(m, m_phys)
-        X[:, :cut] = np.where(seen[:, :cut, None], noisy[:, :cut], np.nan)
+        X[:, :cut] = Xp[:, :cut]
         missing = ~np.isfinite(X).all(-1)
         flags = np.where(missing, MARKER_MISSING, 0).astype(np.uint8)
-        bodies = {}
-        for d in ts.rigid_bodies:
-            kk = len(d.markers_body_m)
-            fit = kabsch(d.markers_body_m, X[:, d.first_marker: d.first_marker + kk])
-            T = fit.T
-            T[fit.n_points < 3] = np.nan        # undetermined: the whole pose is NaN
-            bodies[d.name] = (T, fit.rms, fit.n_points)
+        bodies = fit_bodies(X, ts.rigid_bodies)
         t_host = time.monotonic()
         frames = []
         for i, num in enumerate(numbers):
@@ -473,6 +458,45 @@ class SimulatedTracker:
                                        flags[i], bp, 0))
         return frames
 
+def observe_markers(poses, bodies, knobs: SimTrackerKnobs, rng: np.random.Generator, *,
+                    dark: np.ndarray | None = None) -> np.ndarray:
+    """What the camera reports of marker bodies at true poses: ``poses`` one (N, 4, 4) stack
+    ``T_OT_body`` per body of ``bodies`` → markers (N, M, 3) in OT (m, bodies in order) with
+    isotropic noise of 3D RMS ``knobs.noise_rms_m``, NaN where unseen: behind the camera, LED
+    normal beyond ``knobs.visibility_cone_deg`` from the camera direction, a random dropout
+    (``knobs.dropout_prob``), or a frame in ``dark`` (N,) bool (blackout)."""
+    P, Nrm = [], []
+    for body, T in zip(bodies, poses, strict=True):
+        T = np.asarray(T, dtype=float)
+        P.append(np.einsum("nij,kj->nki", T[:, :3, :3], body.markers_m) + T[:, None, :3, 3])
+        Nrm.append(np.einsum("nij,kj->nki", T[:, :3, :3], body.normals))
+    P, Nrm = np.concatenate(P, axis=1), np.concatenate(Nrm, axis=1)
+    n, m = P.shape[:2]
+    with np.errstate(invalid="ignore"):
+        to_cam = -P / np.linalg.norm(P, axis=-1, keepdims=True)
+        seen = (np.einsum("nki,nki->nk", Nrm, to_cam) >= math.cos(math.radians(
+            knobs.visibility_cone_deg))) & (P[..., 2] < 0) & np.isfinite(P).all(-1)
+    if knobs.dropout_prob > 0:
+        seen &= rng.random((n, m)) >= knobs.dropout_prob
+    if dark is not None:
+        seen[np.asarray(dark, dtype=bool)] = False
+    noisy = P + rng.normal(0.0, knobs.noise_rms_m / math.sqrt(3.0), P.shape)
+    return np.where(seen[..., None], noisy, np.nan)
+
+
+def fit_bodies(X: np.ndarray, definitions) -> dict[str, tuple[np.ndarray, np.ndarray,
+                                                              np.ndarray]]:
+    """Rigid-body poses from markers (N, M, 3) in OT, as the OAPI's rigid-on-host: per
+    definition (name → (T_OT_body (N, 4, 4), rms (N,), markers used (N,))) a Kabsch fit of
+    the seen markers; the whole pose NaN when fewer than 3 are seen."""
+    out = {}
+    for d in definitions:
+        kk = len(d.markers_body_m)
+        fit = kabsch(d.markers_body_m, X[:, d.first_marker: d.first_marker + kk])
+        T = fit.T
+        T[fit.n_points < 3] = np.nan        # undetermined: the whole pose is NaN
+        out[d.name] = (T, fit.rms, fit.n_points)
+    return out
 
 
 def lab_tracker_factory(clock: SimClock, robot: RobotStateSource, *,

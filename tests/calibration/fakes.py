@@ -5,7 +5,8 @@ stands; the tracker sees the robot through a true calibration (markers with nois
 away lost, Kabsch pose) on its own clock (an offset the code under test never learns). Time is
 virtual: every ``status()`` advances it by ``step_s``; the joint stream and the tracker return
 everything that happened since their last read. Not the engineers' simulators (13/14): these
-only stand in until those are on main.
+keep the run tests in virtual time (the simulated lab end to end, in real time, is
+``test_simlab.py``); the tracker uses the simulated tracker's body and optics.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from humrep_lab.calibration.simcapture import SimTruth, hemisphere_markers, observe_markers
+from humrep_lab.calibration.simcapture import CaptureTruth
 from humrep_lab.errors import HumrepError
 from humrep_lab.robot import fk, m20ia
 from instruments.fanuc.controller_model import simulate
@@ -32,11 +33,12 @@ from instruments.optotrak.interface import (
     TrackerFrame,
     TrackerSettings,
 )
+from instruments.optotrak.sim import SimTrackerKnobs, fit_bodies, observe_markers
 
 
 @dataclass
 class FakeLab:
-    truth: SimTruth
+    truth: CaptureTruth
     q0: np.ndarray
     rng: np.random.Generator
     noise_m: float = 1e-4
@@ -139,7 +141,8 @@ class FakeTracker:
 
     def __init__(self, lab: FakeLab) -> None:
         self.lab = lab
-        self.markers_HS, self.normals_HS = hemisphere_markers()
+        self.body = lab.truth.scene.hemisphere        # the simulated tracker's geometry
+        self.markers_HS, self.normals_HS = self.body.markers_m, self.body.normals
         self.running = False
         self.next_frame = 0
         self.stopped = 0
@@ -172,8 +175,10 @@ class FakeTracker:
         t_dev = nums / self.rate_hz
         q = self.lab.q_at(t_dev - self.lab.tracker_offset_s)
         T = np.linalg.inv(self.lab.truth.T_R_OT) @ fk(m20ia(), q) @ self.lab.truth.T_EE_HS
-        meas, T_meas = observe_markers(T, self.markers_HS, self.normals_HS, self.lab.rng,
-                                       noise_m=self.lab.noise_m)
+        meas = observe_markers([T], [self.body], SimTrackerKnobs(noise_rms_m=self.lab.noise_m),
+                               self.lab.rng)
+        d = self.body.definition(0)
+        T_meas = fit_bodies(meas, [d])[d.name][0]
         out = []
         for k, n in enumerate(nums):
             m = np.vstack([[np.nan, np.nan, np.nan], meas[k]])     # marker 0: another body

@@ -18,7 +18,7 @@ from humrep_lab.calibration.frames import (
     identify_frames,
     right_jacobian,
 )
-from humrep_lab.calibration.simcapture import hemisphere_markers, simulate_capture
+from humrep_lab.calibration.simcapture import simulate_capture
 from humrep_lab.geometry import exp_so3, inv
 from humrep_lab.robot import fk, m20ia
 
@@ -40,7 +40,7 @@ def test_right_jacobian_first_order(rng):
 
 def test_jacobian_matches_finite_differences(rng, plan, truth):
     A = fk(MODEL, plan.q[:5])
-    P, _ = hemisphere_markers()
+    P = truth.scene.hemisphere.markers_m
     RZ0, RX0 = truth.T_R_OT[:3, :3], truth.T_EE_HS[:3, :3]
     p = np.concatenate([0.1 * rng.normal(size=3), truth.T_R_OT[:3, 3],
                         0.1 * rng.normal(size=3), truth.T_EE_HS[:3, 3]])
@@ -74,14 +74,16 @@ def test_noiseless_exact(rng, plan, truth, use):
 
 def test_noise_meets_goal_and_uncertainty_is_honest(rng, plan, truth):
     """0.1 mm marker noise: within 0.2 mm and 0.1 deg of truth (the issue's goal), the error
-    within 4 reported sigmas, and the residual RMS ≈ the noise (per point: sqrt(3)·σ)."""
-    noise = 1e-4
+    within 4 reported sigmas, and the residual RMS ≈ the noise. The noise is 0.1 mm per
+    coordinate (a 3D RMS of sqrt(3)·0.1 mm, the simulated tracker's measure): stricter than
+    0.1 mm 3D RMS."""
+    noise = np.sqrt(3) * 1e-4
     for _ in range(3):
         cap = capture(plan, truth, rng, noise)
         r = identify_frames(fk(MODEL, cap.q), markers_OT=cap.markers_OT,
                             markers_HS=cap.markers_HS)
         assert r.accepted, r.reasons
-        assert r.rms_m == pytest.approx(np.sqrt(3) * noise, rel=0.1)
+        assert r.rms_m == pytest.approx(noise, rel=0.1)
         for (est, true), k in (((r.T_R_OT, truth.T_R_OT), 0), ((r.T_EE_HS, truth.T_EE_HS), 6)):
             dt, dr = frame_errors(est, true)
             assert dt < 2e-4 and np.degrees(dr) < 0.1

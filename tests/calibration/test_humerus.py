@@ -255,7 +255,7 @@ def test_live_collection_surface_and_landmark(rng):
     seen = []
     n = collect_points(ProbeTracker(head, T_h, off, rng, dropout_every=7), s, "head", 60,
                        tip_offset_m=off, on_status=seen.append,
-                       settings=CollectSettings(timeout_s=30))
+                       settings=CollectSettings(timeout_s=30, surface_spacing_m=0.001))
     assert n == 60 and seen[-1][0].count == 60
     expect = (head - T_h[:3, 3]) @ T_h[:3, :3]
     got = s.points("head")
@@ -267,3 +267,40 @@ def test_live_collection_surface_and_landmark(rng):
     pts = s.points("medial")
     true_hs = (med[0] - T_h[:3, 3]) @ T_h[:3, :3]
     assert n == 3 and np.linalg.norm(pts - true_hs, axis=1).max() < 3e-4
+
+
+def test_digitize_live_on_the_simulated_tracker(tmp_path):
+    """digitize_humerus_live against the simulated tracker in virtual time: the simulated
+    operator, prompted landmark by landmark, strokes the true head and touches the true
+    epicondyles of a bone on the flange; the frame lands within 4 reported sigmas of the
+    truth (computed here, outside the estimator) and the files are written."""
+    from humrep_lab.calibration.frames import frame_errors
+    from humrep_lab.calibration.humerus import read_points
+    from humrep_lab.calibration.results import digitize_humerus_live
+    from instruments.optotrak.interface import TrackerSettings
+    from instruments.optotrak.sim import SimulatedTracker, SwayingRobot, operator_scene
+    from tests.fakes.clock import ManualClock
+
+    clock = ManualClock(t=1.0)
+    scene = operator_scene()
+    robot = SwayingRobot(q0=tuple(np.radians([0.0, 10.0, -20.0, 0.0, 30.0, 0.0])),
+                         amplitude=(0.0,) * 6)
+    trk = SimulatedTracker(robot, clock, scene=scene, rng=np.random.default_rng(3),
+                           sleep=clock.sleep)
+    ts = TrackerSettings(n_markers=scene.n_markers, rigid_bodies=scene.definitions())
+    prompts, status = [], []
+    res, rep = digitize_humerus_live(
+        trk, tmp_path, T_EE_HS=scene.T_EE_HS, tip_offset_m=scene.tip_probe_m,
+        tracker_settings=ts, on_status=status.append,
+        on_prompt=lambda k: (prompts.append(k), scene.operator.go(k)))
+    assert prompts == ["head", "medial", "lateral", "done"] and trk.state == "configured"
+    assert res.accepted, res.reasons
+    assert status[-1][0].count == 100 and status[-1][2].count == 5
+    bone = scene.humerus
+    dt, dr = frame_errors(res.T_HS_H, bone.T_HS_H)
+    assert dt <= 4 * np.linalg.norm(res.sigma_T_HS_H[:3])
+    assert dr <= 4 * np.linalg.norm(res.sigma_T_HS_H[3:])
+    assert abs(res.head.radius - bone.head_radius_m) <= 4 * res.head.radius_std
+    pts = read_points(tmp_path / "points.csv")
+    assert {k: len(v) for k, v in pts.items()} == rep["inputs"]["counts"]
+    assert (tmp_path / "humerus.json").is_file() and (tmp_path / "toolframe.csv").is_file()
