@@ -3,7 +3,8 @@
 Run: ``.venv/bin/python benchmarks/bench_calibration.py [--repeats R]`` (single thread).
 Every case builds constructed captures (``humrep_lab.calibration.simcapture``: the default plan's
 stations or a plan with N stations, the simulated tracker's 7-LED hemisphere and optics,
-marker noise given as 3D RMS, markers facing away lost, 20 tracker frames per station), then identifies T_R_OT and T_EE_HS with
+marker noise given as 3D RMS, markers facing away lost, 20 tracker frames per station), then
+identifies T_R_OT and T_EE_HS with
 
 - ours: ``identify_frames`` on the raw markers (closed form + robust least squares);
 - OpenCV SHAH and LI on the same captures' per-frame hemisphere poses (the tracker's 6D output).

@@ -4,8 +4,8 @@ The robot visits S stations (joint configurations) and rests at each for a dwell
 tracker captures. Candidates are a grid of wrist orientations (J4, J5, J6) and arm positions
 (J1, J2/J3) around a home pose whose flange faces the tracker; a candidate is kept if it is
 inside the joint limits with a margin, its hemisphere faces the (approximately known) tracker
-within the visibility cone, and — when a clearance function is given (the cell's, from
-``humrep_lab/cell`` once it exists) — the robot keeps the required clearance there and on the
+within the visibility cone, and — when a clearance function is given (the cell's,
+:func:`cell_clearance`) — the robot keeps the required clearance there and on the
 way from the previous station. Stations are then chosen greedily for D-optimality: each step
 adds the candidate that most increases ``log det(JᵀJ)`` of the identification's Jacobian at the
 nominal frames (matrix determinant lemma), ordered by nearest neighbour in joint time, and
@@ -42,7 +42,20 @@ Array = NDArray[np.float64]
 
 Clearance = Callable[[Array], Array]
 """``clearance(q (N, 6) rad URDF) -> (N,)`` smallest distance (m) between the robot (with its
-tool) and the cell; negative in collision. The cell module (engineer 10) provides it."""
+tool) and the cell; negative in collision (:func:`cell_clearance`)."""
+
+
+def cell_clearance(cell=None, specimen=None, T_EE_H=None) -> Clearance:
+    """The cell's clearance function for :func:`make_plan` (engineer 10's
+    :func:`humrep_lab.cell.clearance.trajectory_clearance`; default cell, the robot alone
+    unless a specimen and its tool frame are given)."""
+    from humrep_lab.cell.clearance import build_scene, trajectory_clearance
+
+    scene = build_scene(cell, specimen, T_EE_H)
+
+    def clearance(q: Array) -> Array:
+        return trajectory_clearance(scene, q).per_frame
+    return clearance
 
 
 class PlanError(CalibrationError):

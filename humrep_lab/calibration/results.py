@@ -85,14 +85,17 @@ def calibrate_frames_live(controller, tracker, out_dir: str | Path, *, confirm: 
                           tracker_settings, plan: CalibrationPlan | None = None,
                           frame_settings: FrameSettings | None = None, run_settings=None,
                           clearance=None) -> tuple[FrameIdentification, dict]:
-    """Plan (unless given), run it on ``controller`` while ``tracker`` captures, write
-    ``capture.parquet``, identify, write the result files; returns (result, report)."""
-    from humrep_lab.calibration.plan import make_plan
+    """Plan (unless given; clear of the cell: ``clearance``, default
+    :func:`plan.cell_clearance` of the default cell), run it on ``controller`` while
+    ``tracker`` captures, write ``capture.parquet``, identify, write the result files; returns
+    (result, report)."""
+    from humrep_lab.calibration.plan import cell_clearance, make_plan
     from humrep_lab.calibration.run import run_plan
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plan = plan or make_plan(clearance=clearance, frame_settings=frame_settings)
+    if plan is None:
+        plan = make_plan(clearance=clearance or cell_clearance(), frame_settings=frame_settings)
     cap = run_plan(controller, tracker, plan, out, confirm=confirm,
                    tracker_settings=tracker_settings, settings=run_settings)
     cap_path = write_capture(cap, out / "capture.parquet",

@@ -73,15 +73,20 @@ def calibrate_frames_sim(out_dir: str | Path, *, plan_settings=None, frame_setti
     """Plan → run through the FANUC driver on the simulated controller while the simulated
     tracker captures → identify (:func:`results.calibrate_frames_live`); then the errors against
     the scene's truth are added to ``frames.json`` and the truth is written beside it.
-    ``clearance`` (q (N, 6) → (N,) m) goes into the plan. Returns (result, report); the report
+    ``clearance`` (q (N, 6) → (N,) m; default: the default cell's, :func:`plan.cell_clearance`)
+    goes into the plan; the simulated controller alarms on a collision in the default cell.
+    Returns (result, report); the report
     also has ``motion_seconds`` (wall time of the run on the real-time simulator)."""
-    from humrep_lab.calibration.plan import make_plan
+    from humrep_lab.calibration.plan import cell_clearance, make_plan
     from humrep_lab.calibration.results import calibrate_frames_live, truth_errors
+    from humrep_lab.cell.clearance import build_scene, collision_hook
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plan = make_plan(plan_settings, clearance=clearance, frame_settings=frame_settings)
-    with open_sim_lab(noise_m=noise_m, seed=seed) as s:
+    plan = make_plan(plan_settings, clearance=clearance or cell_clearance(),
+                     frame_settings=frame_settings)
+    with open_sim_lab(noise_m=noise_m, seed=seed,
+                      clearance=collision_hook(build_scene())) as s:
         t0 = time.perf_counter()
         res, report = calibrate_frames_live(s.controller, s.tracker, out, confirm=True,
                                             tracker_settings=s.tracker_settings, plan=plan,

@@ -256,7 +256,7 @@ def calibrate_frames_step(ctx: StepContext) -> StepOutcome:
     import dataclasses
 
     from humrep_lab.calibration.frames import frame_errors
-    from humrep_lab.calibration.plan import PlanSettings, make_plan
+    from humrep_lab.calibration.plan import PlanSettings, cell_clearance, make_plan
     from humrep_lab.calibration.results import calibrate_frames_live
     from humrep_lab.fileio import write_json
 
@@ -269,7 +269,8 @@ def calibrate_frames_step(ctx: StepContext) -> StepOutcome:
                                field="settings.calibrate_frames",
                                expected=f"PlanSettings fields ({', '.join(sorted(known))})")
     plan = make_plan(PlanSettings(**{k: (tuple(v) if isinstance(v, list) else v)
-                                     for k, v in ctx.settings.items()}))
+                                     for k, v in ctx.settings.items()}),
+                     clearance=cell_clearance())
     res, report = calibrate_frames_live(instr.controller, instr.tracker, ctx.dir, confirm=True,
                                         tracker_settings=_tracker_settings(lab), plan=plan)
     summary = {"accepted": bool(res.accepted), "rms_mm": report.get("rms_mm"),
@@ -352,8 +353,9 @@ def _simulated_bone(lab: Any):
     vt = virtual_toolframes(Fixture(humerus_length=DEFAULT_HUMERUS_LENGTH_M, n_rotations=12))
     mount_error = make_pose(exp_so3([0.010, -0.015, 0.020]), [0.002, -0.003, 0.0015])
     T_EE_H = vt.T_EE_H[0] @ mount_error
+    L = DEFAULT_HUMERUS_LENGTH_M
     return SimHumerus(T_HS_H=inv(lab.tracker.truth.scene.T_EE_HS) @ T_EE_H,
-                      length_m=DEFAULT_HUMERUS_LENGTH_M)
+                      EM_H=np.array([-0.031, 0.0, -L]), EL_H=np.array([0.031, 0.0, -L]))
 
 
 def digitize_humerus_step(ctx: StepContext) -> StepOutcome:
