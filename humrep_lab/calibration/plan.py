@@ -4,8 +4,8 @@ The robot visits S stations (joint configurations) and rests at each for a dwell
 tracker captures. Candidates are a grid of wrist orientations (J4, J5, J6) and arm positions
 (J1, J2/J3) around a home pose whose flange faces the tracker; a candidate is kept if it is
 inside the joint limits with a margin, its hemisphere faces the (approximately known) tracker
-within the visibility cone, and — when a clearance function is given (the cell's, from
-``humrep_lab/cell`` once it exists) — the robot keeps the required clearance there and on the
+within the visibility cone, and — when a clearance function is given (the cell's,
+:func:`cell_clearance`) — the robot keeps the required clearance there and on the
 way from the previous station. Stations are then chosen greedily for D-optimality: each step
 adds the candidate that most increases ``log det(JᵀJ)`` of the identification's Jacobian at the
 nominal frames (matrix determinant lemma), ordered by nearest neighbour in joint time, and
@@ -42,7 +42,20 @@ Array = NDArray[np.float64]
 
 Clearance = Callable[[Array], Array]
 """``clearance(q (N, 6) rad URDF) -> (N,)`` smallest distance (m) between the robot (with its
-tool) and the cell; negative in collision. The cell module (engineer 10) provides it."""
+tool) and the cell; negative in collision (:func:`cell_clearance`)."""
+
+
+def cell_clearance(cell=None, specimen=None, T_EE_H=None) -> Clearance:
+    """The cell's clearance function for :func:`make_plan` (engineer 10's
+    :func:`humrep_lab.cell.clearance.trajectory_clearance`; default cell, the robot alone
+    unless a specimen and its tool frame are given)."""
+    from humrep_lab.cell.clearance import build_scene, trajectory_clearance
+
+    scene = build_scene(cell, specimen, T_EE_H)
+
+    def clearance(q: Array) -> Array:
+        return trajectory_clearance(scene, q).per_frame
+    return clearance
 
 
 class PlanError(CalibrationError):
@@ -248,26 +261,38 @@ def check_plan(plan: CalibrationPlan, frame_settings: FrameSettings | None = Non
                 f"{fs.max_sigma_translation_m * 1e3:g} mm / {fs.max_sigma_rotation_deg:g} deg)")
 
 
+def _position(k: int, q: Array, s: PlanSettings, comment: str):
+    from instruments.fanuc.tp import JointPosition
+
+    j = np.degrees(urdf_to_fanuc(q))
+    return JointPosition(index=k, joints_deg=tuple(float(v) for v in np.round(j, 6)),
+                         uframe=s.uframe, utool=s.utool, comment=comment)
+
+
+def move_program(q: ArrayLike, name: str, comment: str, settings: PlanSettings | None = None):
+    """A TP program of one FINE joint move to ``q`` (6,) rad URDF at ``init_speed_percent``
+    (the plan's INIT; also the move to the digitizing pose)."""
+    from instruments.fanuc.tp import Instruction, Motion, TPProgram
+
+    s = settings or PlanSettings()
+    frames = (Instruction(f"UTOOL_NUM={s.utool}"), Instruction(f"UFRAME_NUM={s.uframe}"))
+    return TPProgram(name=name, comment=comment,
+                     body=(*frames, Motion("J", 1, float(s.init_speed_percent), "%", None)),
+                     positions={1: _position(1, np.asarray(q, dtype=float), s, comment)})
+
+
 def to_programs(plan: CalibrationPlan):  # -> tuple[TPProgram, TPProgram]
     """(main, init) TP programs: INIT moves to the first station; the main program visits every
     station with a FINE joint move at ``speed_percent`` and waits ``dwell_s`` there."""
-    from instruments.fanuc.tp import Instruction, JointPosition, Motion, TPProgram
+    from instruments.fanuc.tp import Instruction, Motion, TPProgram
 
     s = plan.settings
     frames = (Instruction(f"UTOOL_NUM={s.utool}"), Instruction(f"UFRAME_NUM={s.uframe}"))
-
-    def pos(k: int, q: Array) -> JointPosition:
-        j = np.degrees(urdf_to_fanuc(q))
-        return JointPosition(index=k, joints_deg=tuple(float(v) for v in np.round(j, 6)),
-                             uframe=s.uframe, utool=s.utool, comment=f"station {k - 1}")
-
-    init = TPProgram(name=f"{s.name}_INIT", comment="move to calibration start",
-                     body=(*frames, Motion("J", 1, float(s.init_speed_percent), "%", None)),
-                     positions={1: pos(1, plan.q[0])})
+    init = move_program(plan.q[0], f"{s.name}_INIT", "move to calibration start", s)
     body: list = list(frames)
     positions = {}
     for k, q in enumerate(plan.q, start=1):
-        positions[k] = pos(k, q)
+        positions[k] = _position(k, q, s, f"station {k - 1}")
         body.append(Motion("J", k, float(s.speed_percent), "%", None))
         body.append(Instruction(f"WAIT {s.dwell_s:.2f}(sec)"))
     main = TPProgram(name=s.name, comment="frame calibration", body=tuple(body),
