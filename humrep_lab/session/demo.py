@@ -114,9 +114,17 @@ def print_summary(s: dict[str, Any]) -> None:
         print(f"  refinement run {it['iteration']}: duration {it['duration_error_percent']:+.2f}"
               " %, nMAE % " + ", ".join(f"{k} {v:.1f}" for k, v in nm.items()))
     if ref:
+        best = next((it for it in ref.get("iterations", [])
+                     if it["iteration"] == ref.get("best_iteration")), {})
+        kin = "kinematic goals met" if best.get("kinematic_goals_met") else \
+            "kinematic goals NOT met"
+        loads = best.get("loads", {})
+        peaks = ", ".join(f"{k.replace('_', ' ')} {v['error_at_peak_percent']:.0f} %"
+                          for k, v in loads.items())
         verdict = "every goal met" if ref.get("goals_met") else "goals NOT all met"
-        print(f"  best run {ref.get('best_iteration')}: {verdict} (pose 5 %, velocity 10 %, "
-              "acceleration 15 %, duration 1 %)")
+        print(f"  best run {ref.get('best_iteration')}: {verdict}: {kin} (pose 5 %, velocity "
+              f"10 %, acceleration 15 %, duration 1 %); loads' error at peak {peaks} "
+              "(goal 10 %)")
     print(f"  {s['predicted_vs_measured']}")
     if "report" in s:
         print(f"  report: {s['report']}")

@@ -38,14 +38,15 @@ def open_instruments(*, sim: bool, host: str | None, seed: int = 2020,
 
     if sim:
         from instruments.fanuc.plant import draw_plant
-        from instruments.optotrak.sim import lab_tracker_factory
+        from instruments.optotrak.sim import default_T_EE_HS, lab_tracker_factory, operator_scene
         from instruments.optotrak.trigger import SerialTriggerBox
         from instruments.simlab import SimLab, SimLabSettings
 
         plant = draw_plant(np.random.default_rng(seed), seed)
+        scene = operator_scene(humerus=simulated_bone(default_T_EE_HS()))
         lab = SimLab(SimLabSettings.on_free_ports(), plant=plant.controller_settings(),
                      tracker_factory=lambda clock, robot: lab_tracker_factory(
-                         clock, robot, seed=seed + 1))
+                         clock, robot, scene=scene, seed=seed + 1))
         try:
             ctrl = FanucController(lab.driver_settings())
             trigger = SerialTriggerBox(lab.trigger.port)
@@ -335,115 +336,65 @@ def _frames_of(ctx: StepContext) -> dict[str, np.ndarray]:
     return {k: np.asarray(doc[k], dtype=float) for k in ("T_R_OT", "T_EE_HS")}
 
 
-def move_to(ctx: StepContext, q_urdf: np.ndarray, name: str, speed_percent: int = 10) -> None:
-    """A joint move (FINE, ``speed_percent``) to ``q_urdf`` as its own small program: written,
-    validated, uploaded (read back), run and waited for."""
-    from humrep_lab.robot.conventions import urdf_to_fanuc
-    from instruments.fanuc.ls import save_ls
-    from instruments.fanuc.tp import Instruction, JointPosition, Motion, TPProgram
-
-    j = np.degrees(urdf_to_fanuc(np.asarray(q_urdf, dtype=float)))
-    prog = TPProgram(name=name, comment="move to a pose",
-                     body=(Instruction("UTOOL_NUM=1"), Instruction("UFRAME_NUM=0"),
-                           Motion("J", 1, float(speed_percent), "%", None)),
-                     positions={1: JointPosition(index=1, joints_deg=tuple(
-                         float(v) for v in np.round(j, 6)), uframe=0, utool=1)})
-    path = save_ls(prog, ctx.dir / f"{name}.LS")
-    ctrl = ctx.instruments.controller
-    if not ctrl.upload(path).verified:
-        raise InstrumentFault("controller", f"{name}: read-back differs; nothing run")
-    ctrl.run(name, confirm=True)
-    _wait_idle(ctx, ctrl, name, 120.0)
-
-
-def _hemisphere_pose(ctx: StepContext) -> np.ndarray:
-    """The hemisphere's tracked pose while the robot rests (mean of a short capture)."""
-    from humrep_lab.geometry import average_rotations, make_pose
-
-    tracker = ctx.instruments.tracker
-    tracker.configure(_tracker_settings(ctx.instruments))
-    tracker.start()
-    poses = []
-    try:
-        end = time.monotonic() + 10.0
-        while len(poses) < 20 and time.monotonic() < end:
-            ctx.check_abort()
-            for fr in tracker.get_frames(0.2):
-                b = fr.bodies.get("hemisphere")
-                if b is not None and np.isfinite(b.T_OT_body).all():
-                    poses.append(np.asarray(b.T_OT_body))
-    finally:
-        tracker.stop()
-    if len(poses) < 5:
-        raise InstrumentFault("tracker", "the hemisphere is not visible (fewer than 5 frames "
-                                         "in 10 s): check the line of sight")
-    P = np.stack(poses)
-    return make_pose(average_rotations(P[:, :3, :3]), P[:, :3, 3].mean(axis=0))
-
-
-def _simulated_bone(lab: Any):
+def simulated_bone(T_EE_HS: np.ndarray):
     """The simulated lab's humerus (its ground truth): clamped as the fixture's first virtual
     tool frame (1" distal to the head, across the flange), with a mounting error of a few mm
     and about a degree — so the digitized tool frame differs from the virtual one, as in the
-    study. Used only to simulate the probe's touches, never by an estimator."""
-    from humrep_lab.calibration.simcapture import SimHumerus
+    study. Given to the simulated operator who digitizes it; never seen by an estimator."""
     from humrep_lab.geometry import exp_so3, inv, make_pose
     from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
     from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
+    from instruments.optotrak.sim import SimHumerus
 
-    vt = virtual_toolframes(Fixture(humerus_length=DEFAULT_HUMERUS_LENGTH_M, n_rotations=12))
-    mount_error = make_pose(exp_so3([0.010, -0.015, 0.020]), [0.002, -0.003, 0.0015])
-    T_EE_H = vt.T_EE_H[0] @ mount_error
     L = DEFAULT_HUMERUS_LENGTH_M
-    return SimHumerus(T_HS_H=inv(lab.tracker.truth.scene.T_EE_HS) @ T_EE_H,
+    vt = virtual_toolframes(Fixture(humerus_length=L, n_rotations=12))
+    mount_error = make_pose(exp_so3([0.010, -0.015, 0.020]), [0.002, -0.003, 0.0015])
+    return SimHumerus(T_HS_H=inv(T_EE_HS) @ vt.T_EE_H[0] @ mount_error,
                       EM_H=np.array([-0.031, 0.0, -L]), EL_H=np.array([0.031, 0.0, -L]))
 
 
 def digitize_humerus_step(ctx: StepContext) -> StepOutcome:
-    """Digitize the humeral head and epicondyles; fit the GH centre and the ISB humerus frame;
-    the tool frame T_EE_H = T_EE_HS · T_HS_H. In the simulated lab the probe tips are
-    synthesized around the simulator's bone (the simulated operator), expressed in the tracker
-    frame with the hemisphere's *measured* pose; the estimator sees only those points."""
-    from humrep_lab.calibration.humerus import calibrate_humerus, to_hemisphere, write_points
-    from humrep_lab.calibration.plan import PlanSettings
-    from humrep_lab.fileio import write_json
-    from humrep_lab.motion.formats.seed import write_tool_frames
-
-    lab = ctx.instruments.extra.get("lab")
-    frames = _frames_of(ctx) if ctx.has_step("calibrate_frames") else None
-    move_to(ctx, np.radians(PlanSettings().home_deg), "HUMREP_DIGITIZE")  # facing the tracker
-    T_OT_HS = _hemisphere_pose(ctx)
-    if lab is None:
-        raise InputFormatError("live digitizing with the probe at the robot is not available "
-                               "in this version; digitize with `humrep calibrate humerus` and "
-                               "map with its tool frame", field="protocol.session_steps")
-    from humrep_lab.calibration.simcapture import simulate_digitizing
-
-    bone = _simulated_bone(lab)
-    labels, tips_OT = simulate_digitizing(bone, np.random.default_rng(7), T_OT_HS=T_OT_HS)
-    pts = to_hemisphere(tips_OT, T_OT_HS)
-    lab_arr = np.asarray(labels)
-    write_points(ctx.dir / "points.csv", labels, tips_OT,
-                 np.repeat(T_OT_HS[None], len(tips_OT), axis=0))
-    res = calibrate_humerus(pts[lab_arr == "head"], pts[lab_arr == "medial"],
-                            pts[lab_arr == "lateral"],
-                            T_EE_HS=None if frames is None else frames["T_EE_HS"])
-    doc = {"kind": "humerus calibration", **res.to_dict()}
+    """Digitize the humeral head and epicondyles with the probe at a pose facing the tracker
+    (live, from the tracker's frames; the operator is prompted landmark by landmark), fit the GH
+    centre and the ISB humerus frame, T_EE_H = T_EE_HS · T_HS_H. In the simulated lab the
+    simulated operator strokes and touches the simulator's bone when prompted; its truth is
+    used only to report ``truth_error_*`` afterwards."""
     from humrep_lab.calibration.frames import frame_errors
+    from humrep_lab.calibration.plan import PlanSettings
+    from humrep_lab.calibration.results import digitize_humerus_live
+    from humrep_lab.calibration.run import move_to
+    from humrep_lab.fileio import write_json
 
-    e = frame_errors(res.T_HS_H, bone.T_HS_H)      # against the simulator's truth, outside
-    doc["truth_error_mm"], doc["truth_error_deg"] = e[0] * 1e3, float(np.degrees(e[1]))
-    write_json(ctx.dir / "humerus.json", doc)
-    if res.T_EE_H is None:
-        raise StepFailed("the humerus tool frame needs the frame calibration (T_EE_HS)")
-    write_tool_frames(ctx.dir / "toolframe.csv", res.T_EE_H[None])
-    if not res.accepted:
+    instr = ctx.instruments
+    lab = instr.extra.get("lab")
+    if not ctx.has_step("calibrate_frames"):
+        raise InputFormatError("digitizing needs the frame calibration (T_EE_HS) before it",
+                               field="protocol.session_steps")
+    frames = _frames_of(ctx)
+    move_to(instr.controller, np.radians(PlanSettings().home_deg), ctx.dir,
+            name="HUMREP_DIGITIZE", confirm=True)          # consent was asked for this step
+    if lab is None:
+        raise InputFormatError("live digitizing at the robot needs the probe's tip offset from "
+                               "`humrep tracker pivot`; digitize with `humrep calibrate "
+                               "humerus` for now", field="protocol.session_steps")
+    scene = lab.tracker.scene
+
+    def prompt(landmark: str) -> None:
+        ctx.message(f"digitize: {landmark}")
+        scene.operator.go(landmark)
+
+    res, _ = digitize_humerus_live(
+        instr.tracker, ctx.dir, T_EE_HS=frames["T_EE_HS"], tip_offset_m=scene.tip_probe_m,
+        tracker_settings=_tracker_settings(instr), on_prompt=prompt)
+    e = frame_errors(res.T_HS_H, scene.humerus.T_HS_H)   # the simulator's truth, afterwards
+    truth = {"truth_error_mm": e[0] * 1e3, "truth_error_deg": float(np.degrees(e[1]))}
+    write_json(ctx.dir / "truth_error.json", truth)
+    if res.T_EE_H is None or not res.accepted:
         raise StepFailed("humerus digitizing rejected: " + "; ".join(res.reasons))
     return StepOutcome({"humerus": "humerus.json", "toolframe": "toolframe.csv",
                         "points": "points.csv"},
-                       {"head_radius_mm": res.head.radius * 1e3, "head_rms_mm":
-                        res.head.rms * 1e3, "truth_error_mm": doc["truth_error_mm"],
-                        "truth_error_deg": doc["truth_error_deg"]})
+                       {"head_radius_mm": res.head.radius * 1e3,
+                        "head_rms_mm": res.head.rms * 1e3, **truth})
 
 
 def upload_step(ctx: StepContext) -> StepOutcome:
@@ -567,7 +518,8 @@ def refine_step(ctx: StepContext) -> StepOutcome:
     def keep(it):
         write_json(ctx.dir / f"iter_{it.index:02d}" / "metrics.json", it.metrics)
         rows.append({"iteration": it.index, **{k: it.metrics[k] for k in (
-            "nmae_percent", "duration_error_percent", "score") if k in it.metrics}})
+            "nmae_percent", "duration_error_percent", "score", "kinematic_goals_met",
+            "loads") if k in it.metrics}})
         ctx.progress(it.index + 1, n + 1, "refinement iterations")
 
     its = refine(trial, T_R_MC, desired, mp, execute, RefineSettings(iterations=n),

@@ -90,6 +90,7 @@ def map_step(ctx: StepContext) -> StepOutcome:
                                         n_rotations=n // 3))
         T_EE_H, labels = vt.T_EE_H, vt.labels
     sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels,
+                           visibility=_visibility(ctx),
                            progress=lambda k, total: ctx.progress(k, total, "tool frames"))
     report = write_outputs(sweep, path, ctx.dir, humerus_length=traj.humerus_length)
     name = trial_name(path)
@@ -99,6 +100,32 @@ def map_step(ctx: StepContext) -> StepOutcome:
         raise StepFailed(f"no feasible mapping: {'; '.join(report['reasons'])}")
     return StepOutcome({"mapping": f"{name}.mapping.json", "joints": f"{name}.joints.parquet"},
                        summary)
+
+
+def _visibility(ctx: StepContext):
+    """The hemisphere must stay visible to the tracker at every frame when the frames were
+    calibrated and a tracker is connected: the calibrated T_R_OT and T_EE_HS, the tracker's
+    hemisphere definition (``[settings.map]`` ``min_visible``, ``visibility_margin_deg``)."""
+    if not ctx.has_step("calibrate_frames") or ctx.instruments.tracker is None:
+        return None
+    import numpy as np
+
+    from humrep_lab.cell.visibility import Visibility
+    from humrep_lab.session.lab_steps import _tracker_settings
+
+    doc = json.loads(ctx.output("calibrate_frames", "frames", trial_level=False).read_text())
+    hs = next((d for d in _tracker_settings(ctx.instruments).rigid_bodies
+               if d.name == "hemisphere" and d.normals_body is not None), None)
+    if hs is None:
+        return None
+    kw: dict[str, Any] = {}
+    if "min_visible" in ctx.settings:
+        kw["min_visible"] = int(_setting(ctx, "min_visible", 4, int))
+    if "visibility_margin_deg" in ctx.settings:
+        kw["margin_deg"] = float(_setting(ctx, "visibility_margin_deg", 5.0, (int, float)))
+    return Visibility(np.asarray(doc["T_R_OT"], dtype=float),
+                      np.asarray(doc["T_EE_HS"], dtype=float),
+                      np.asarray(hs.markers_body_m), np.asarray(hs.normals_body), **kw)
 
 
 def program_step(ctx: StepContext) -> StepOutcome:

@@ -3,8 +3,8 @@
 OWNER       = MNEDITOR;
 COMMENT     = "move to calibration start";
 PROG_SIZE   = 0;
-CREATE      = DATE 26-12-18  TIME 11:53:21;
-MODIFIED    = DATE 26-12-18  TIME 11:53:21;
+CREATE      = DATE 26-12-18  TIME 12:14:26;
+MODIFIED    = DATE 26-12-18  TIME 12:14:26;
 FILE_NAME   = ;
 VERSION     = 0;
 LINE_COUNT  = 3;
@@ -21,9 +21,9 @@ CONTROL_CODE    = 00000000 00000000;
 /MN
    1:  UTOOL_NUM=1 ;
    2:  UFRAME_NUM=0 ;
-   3:J P[1:station 0] 10% FINE ;
+   3:J P[1:move to calibration start] 10% FINE ;
 /POS
-P[1:"station 0"]{
+P[1:"move to calibration start"]{
    GP1:
    UF : 0, UT : 1,
    J1=  -20.000000 deg,   J2=   10.000000 deg,   J3=  -30.000000 deg,

@@ -1,10 +1,10 @@
 /PROG  HUMREP_DIGITIZE
 /ATTR
 OWNER       = MNEDITOR;
-COMMENT     = "move to a pose";
+COMMENT     = "move to the digitizing pose";
 PROG_SIZE   = 0;
-CREATE      = DATE 26-12-18  TIME 11:53:45;
-MODIFIED    = DATE 26-12-18  TIME 11:53:45;
+CREATE      = DATE 26-12-18  TIME 12:14:45;
+MODIFIED    = DATE 26-12-18  TIME 12:14:45;
 FILE_NAME   = ;
 VERSION     = 0;
 LINE_COUNT  = 3;
@@ -21,9 +21,9 @@ CONTROL_CODE    = 00000000 00000000;
 /MN
    1:  UTOOL_NUM=1 ;
    2:  UFRAME_NUM=0 ;
-   3:J P[1] 10% FINE ;
+   3:J P[1:move to the digitizing pose] 10% FINE ;
 /POS
-P[1]{
+P[1:"move to the digitizing pose"]{
    GP1:
    UF : 0, UT : 1,
    J1=    0.000000 deg,   J2=   10.000000 deg,   J3=  -30.000000 deg,

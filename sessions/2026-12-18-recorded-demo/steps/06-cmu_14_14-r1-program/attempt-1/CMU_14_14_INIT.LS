@@ -3,8 +3,8 @@
 OWNER       = MNEDITOR;
 COMMENT     = "move to start";
 PROG_SIZE   = 0;
-CREATE      = DATE 26-12-18  TIME 11:54:51;
-MODIFIED    = DATE 26-12-18  TIME 11:54:51;
+CREATE      = DATE 26-12-18  TIME 12:14:58;
+MODIFIED    = DATE 26-12-18  TIME 12:14:58;
 FILE_NAME   = ;
 VERSION     = 0;
 LINE_COUNT  = 3;
@@ -26,7 +26,7 @@ CONTROL_CODE    = 00000000 00000000;
 P[1]{
    GP1:
    UF : 0, UT : 1,
-   J1=    6.624764 deg,   J2=   69.940674 deg,   J3=  -51.118864 deg,
-   J4=   34.360150 deg,   J5= -124.042322 deg,   J6= -162.706962 deg
+   J1=  -73.113110 deg,   J2=   29.147521 deg,   J3=  -32.851306 deg,
+   J4=  137.953453 deg,   J5=  139.405832 deg,   J6=  -37.689887 deg
 };
 /END
