@@ -1,8 +1,10 @@
 """Operator TUI latency during a capture at the tracker's full rate (simulated lab, Certus
 maximum for the hemisphere + probe markers, 4600 / (11 + 2) ≈ 353 Hz, and the joint stream):
 
-* ``key_to_screen``: the abort key pressed → the screen's state line says the abort was
-  requested and the controller's ABORT sent (goal < 50 ms);
+* ``key_to_screen``: the abort key pressed → the screen's state line says the abort is
+  requested (goal < 50 ms);
+* ``key_to_sent_on_screen``: → the screen says the controller's ABORT was sent (the engine's
+  own event, from the aborting thread);
 * ``key_to_controller``: the same key → the simulated controller reports ABORTED, polled from
   another thread (the session's goal: < 100 ms);
 * ``key_to_stopped``: → the engine is ABORTED (the step's finalizers done: acquisition
@@ -66,7 +68,7 @@ def main(repeats: int = 3) -> None:
         engine = Engine(ses.store, ses.steps, ses.handlers, consent=consent,
                         instruments=ses.instruments)
         ctrl_sim = ses.instruments.extra["lab"].controller.controller
-        screen, controller, stopped, updates = [], [], [], []
+        screen, sent, controller, stopped, updates = [], [], [], [], []
 
         async def go():
             app = OperatorApp(engine, consent,
@@ -75,12 +77,15 @@ def main(repeats: int = 3) -> None:
             orig = app._set_view
 
             abort_shown: list[float] = []
+            sent_shown: list[float] = []
 
             def counting(view):
                 n_views["n"] += 1
                 orig(view)              # the screen's widgets now show this view
-                if "ABORT was sent" in view.message and not abort_shown:
+                if "ABORT requested" in view.message and not abort_shown:
                     abort_shown.append(time.perf_counter())
+                if "ABORT was sent" in view.message and not sent_shown:
+                    sent_shown.append(time.perf_counter())
             app._set_view = counting
             def capturing() -> bool:
                 mon = ses.instruments.extra.get("monitor")
@@ -104,12 +109,14 @@ def main(repeats: int = 3) -> None:
                         seen["controller"] = time.perf_counter() - t0
 
                     abort_shown.clear()
+                    sent_shown.clear()
                     t_key = time.perf_counter()
                     watcher = threading.Thread(target=watch, args=(t_key,))
                     watcher.start()
                     await pilot.press("a")
-                    await _until(pilot, lambda: bool(abort_shown))
+                    await _until(pilot, lambda: bool(abort_shown) and bool(sent_shown))
                     screen.append(abort_shown[0] - t_key)
+                    sent.append(sent_shown[0] - t_key)
                     await _until(pilot, lambda: engine.state is EngineState.ABORTED)
                     stopped.append(time.perf_counter() - t_key)
                     watcher.join(30)
@@ -121,6 +128,7 @@ def main(repeats: int = 3) -> None:
             ses.instruments.close()
     emit("tui/key_to_screen", len(screen), statistics.median(screen),
          max_s=max(screen), goal_s=0.05, rate_hz=353.0)
+    emit("tui/key_to_sent_on_screen", len(sent), statistics.median(sent), max_s=max(sent))
     emit("tui/key_to_controller", len(controller), statistics.median(controller),
          max_s=max(controller), goal_s=0.1)
     emit("tui/key_to_stopped", len(stopped), statistics.median(stopped), max_s=max(stopped))

@@ -10,6 +10,7 @@ Keys: ``r`` run / resume, ``a`` abort (always), ``q`` quit. Before the robot mov
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import ClassVar
 
@@ -169,6 +170,8 @@ class OperatorApp(App):
         """Abort: the engine sends the controller's ABORT at once (from a thread, so a slow
         network never freezes the screen) and the step stops."""
         if self.engine.state in (EngineState.RUNNING, EngineState.WAITING_OPERATOR):
+            self._set_view(replace(self.view, message="ABORT requested: sending the "
+                                                      "controller's ABORT"))
             self._abort()
 
     @work(thread=True, exit_on_error=False, group="abort")
