@@ -4,6 +4,11 @@ noise). Cases: the achieved in the lab (no frame fit), in another frame (yaw + t
 and the filtered/alignment-only timings. Prints one JSON line per case (seconds, nMAE, alignment).
 
 Target: verification + kinetics under 0.5 s per trial (kinetics is timed by its own benchmark).
+
+Long trials (``verify/long_<s>s``): a synthetic non-periodic humerus motion (smoothed Gaussian
+noise, seeded; 200 Hz) of 30 s, 2 min and 10 min against a copy at 125 Hz, 20 ms late and 1 %
+slow, verified in the lab frame: the cost must grow linearly with the duration (it was
+quadratic: 30 s took 16 s and 120 s 202 s before the windowed alignment).
 """
 
 from __future__ import annotations
@@ -45,7 +50,35 @@ def cases():
         delay, rate
 
 
+def long_trial(duration_s: float, delay: float = 0.020, rate: float = 1.01):
+    """(desired, achieved) of ``duration_s`` of smoothed-noise motion (module docstring)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    rng = np.random.default_rng(20201118)
+    t = np.arange(int(duration_s * 200.0) + 1) / 200.0
+    x = gaussian_filter1d(rng.normal(size=(len(t), 6)), 30.0, axis=0)
+    x /= x.std(0)
+    d = Trajectory(times=t, T_lab_humerus=make_pose(exp_so3(0.4 * x[:, 3:]),
+                                                     0.1 * x[:, :3] + [0.0, 0.0, 1.4]),
+                   activity="JJ")
+    ta = np.arange(-0.2, t[-1] * rate + 0.2, 0.008)
+    Ta = interpolate_poses(d.times, d.T_lab_humerus, np.clip((ta - delay) / rate, 0, t[-1]))
+    return d, Trajectory(times=ta, T_lab_humerus=Ta, source="perturbed-lab")
+
+
 def main() -> None:
+    long_only = "--long" in sys.argv
+    for duration in (30.0, 120.0, 600.0):
+        d, ach = long_trial(duration)
+        sec, r = best_time(lambda d=d, ach=ach: verify(d, ach,
+                                                       settings=VerifySettings(frame_fit="none")),
+                           repeat=1)
+        emit(f"verify/long_{duration:g}s", len(d), sec, achieved_frames=len(ach),
+             seconds_per_trial_second=round(sec / duration, 4),
+             offset_err_ms=round((r.alignment.offset_s - 0.020) * 1e3, 4),
+             rate_err_percent=round((r.alignment.rate - 1.01) * 100, 6), **machine())
+    if long_only:
+        return
     d, runs, delay, rate = cases()
     for name, (ach, settings) in runs.items():
         sec, r = best_time(lambda ach=ach, settings=settings: verify(d, ach, settings=settings),

@@ -2,8 +2,9 @@
 
 Each stage registers its own subcommands (``register(subparsers)`` in ``<stage>/cli.py``); this
 module only wires them together and turns the package's errors into one line on stderr:
-exit code 2 for bad arguments or input, 1 for a result that is valid but negative (e.g. an
-infeasible mapping, an invalid program), 0 otherwise.
+exit code 2 for bad arguments, bad input or a place that cannot be written, 1 for a result that
+is valid but negative (e.g. an infeasible mapping, an invalid program), 3 for an internal error
+(a bug), 0 otherwise.
 """
 
 from __future__ import annotations
@@ -77,10 +78,34 @@ def _attach_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+EXIT_INTERNAL = 3
+TRACEBACK_ENV = "HUMREP_TRACEBACK"
+
+
+def _os_error_line(exc: OSError) -> str:
+    """``PATH: reason`` for an operating-system error (read-only folder, a path under a file,
+    a full disk ...), without the Python exception's decoration."""
+    import os
+
+    reason = exc.strerror or exc.__class__.__name__
+    where = exc.filename if exc.filename is not None else ""
+    if exc.filename2 is not None:
+        where = f"{where} -> {exc.filename2}"
+    if not where:
+        return reason if exc.strerror else str(exc) or reason
+    return f"{os.fsdecode(where)}: {reason}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the console script; returns the process exit code."""
+    """Entry point of the console script; returns the process exit code: 0 done, 1 a valid
+    negative result, 2 bad input or a place that cannot be written, 3 an internal error (a bug:
+    one line, and the traceback with ``--traceback`` or ``HUMREP_TRACEBACK=1``), 130 interrupted."""
+    import os
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    show_traceback = "--traceback" in argv or os.environ.get(TRACEBACK_ENV, "") not in ("", "0")
+    argv = [a for a in argv if a != "--traceback"]
     try:
-        argv = list(sys.argv[1:] if argv is None else argv)
         args = build_parser().parse_args(_attach_negative_values(argv))
         return int(args.func(args) or 0)
     except UsageError as exc:
@@ -94,6 +119,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:   # where the user asked us to read or write
+        if show_traceback:
+            raise
+        print(f"error: {_os_error_line(exc)}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: say so on one line, with its own exit code
+        if show_traceback:
+            raise
+        text = " ".join(str(exc).split())[:200]
+        print(f"internal error: {exc.__class__.__name__}: {text} (a bug in humrep_lab; run "
+              f"again with --traceback or {TRACEBACK_ENV}=1 for the details)", file=sys.stderr)
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -215,10 +215,11 @@ def _demo(args: argparse.Namespace) -> int:
     if args.toolframes <= 0 or args.toolframes % 3:
         raise InputFormatError(f"{args.toolframes}", field="--toolframes",
                                expected="a positive multiple of 3 (3 clamp positions)")
+    from humrep_lab.fileio import output_folder
     from humrep_lab.kernels import notify_if_compiling
 
     notify_if_compiling()
-    summary = run_demo(Path(args.out), args.toolframes)
+    summary = run_demo(output_folder(args.out), args.toolframes)
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -289,5 +290,5 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="output folder of --offline (default: out/demo)")
     p.add_argument("--toolframes", type=int, default=36, metavar="N",
                    help="virtual tool frames for --offline, a multiple of 3 (default: 36)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print one JSON line (the summary)")
     p.set_defaults(func=_demo)

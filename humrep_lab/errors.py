@@ -47,3 +47,8 @@ class InputFormatError(HumrepError, ValueError):
 
 class KinematicsError(HumrepError, ValueError):
     """A kinematic request cannot be met (unreachable pose, joints outside limits, ...)."""
+
+
+class OutputError(HumrepError):
+    """A result cannot be written where it was asked for (read-only folder, a path under a
+    file, a full disk, a folder where a file was expected, ...). Exit code 2, like bad input."""

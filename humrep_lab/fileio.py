@@ -1,12 +1,15 @@
 """Crash-safe file output: write to a temporary file beside the target, then rename.
 
 A reader never sees a half-written result, and an exception while writing leaves any previous
-file untouched.
+file untouched. Temporaries are named ``.<target>.humrep-tmp-<pid>-<hex><suffix>`` so that
+readers can skip them (:func:`is_temporary`) and the next write into the same folder removes the
+ones a killed process (``kill -9``: no cleanup ran) left behind (:func:`remove_orphans`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -18,6 +21,122 @@ from typing import IO, Any
 
 import numpy as np
 
+TEMP_MARK = ".humrep-tmp-"
+
+
+def is_temporary(path: str | Path) -> bool:
+    """True for a temporary of :func:`atomic_write`/:func:`atomic_path` (never a result).
+
+    >>> is_temporary(".a.csv.humrep-tmp-12-0a1b2c.csv"), is_temporary("a.csv")
+    (True, False)
+    """
+    name = Path(path).name
+    return name.startswith(".") and TEMP_MARK in name
+
+
+# errors of the place being written (not of the data): reported as OutputError naming the target
+_PLACE_ERRNOS = frozenset(getattr(errno, name) for name in (
+    "ENOSPC", "EDQUOT", "EROFS", "EACCES", "EPERM", "EIO", "EFBIG", "ENOTDIR", "EISDIR",
+    "EEXIST", "ENAMETOOLONG", "ELOOP") if hasattr(errno, name))
+
+
+def _output_error(path: Path, exc: OSError) -> Exception:
+    from humrep_lab.errors import OutputError
+
+    reason = exc.strerror or exc.__class__.__name__
+    return OutputError(f"{path}: cannot write the result ({reason})")
+
+
+def output_folder(path: str | Path, option: str = "--out") -> Path:
+    """Create the output folder ``path`` (and parents) or raise one clear
+    :class:`~humrep_lab.errors.OutputError`: it is a file, lies under a file, or cannot be
+    created."""
+    from humrep_lab.errors import OutputError
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{path}: {option} exists and is not a folder (expected an output "
+                          "folder)")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"{path}: {option} lies under {parent}, which is a file")
+            break
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path}: {option}: cannot create the folder "
+                          f"({exc.strerror or exc.__class__.__name__})") from None
+    return path
+
+
+def output_file(path: str | Path, option: str = "--out") -> Path:
+    """Check that the output file ``path`` can be created (its folder is made if needed) and is
+    not a folder; raise one clear :class:`~humrep_lab.errors.OutputError` otherwise."""
+    from humrep_lab.errors import OutputError
+
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: {option} is a folder (expected a file name)")
+    output_folder(path.parent, option=f"the folder of {option}")
+    return path
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """True when ``a`` and ``b`` name the same file (so writing ``b`` would destroy ``a``)."""
+    a, b = Path(a), Path(b)
+    try:
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
+    except OSError:
+        return False
+
+
+def refuse_overwriting_input(inputs: list[str | Path], out: str | Path,
+                             option: str = "--out") -> None:
+    """Raise a one-line error when the output ``out`` is one of the ``inputs``."""
+    from humrep_lab.errors import InputFormatError
+
+    for path in inputs:
+        if same_file(path, out):
+            raise InputFormatError("is the input file: refusing to overwrite it", path=out,
+                                   field=option, expected="a new output file")
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:
+        return True                 # exists (another user's), or cannot tell: keep the file
+    return True
+
+
+def remove_orphans(folder: str | Path) -> list[Path]:
+    """Remove temporaries in ``folder`` whose writing process no longer exists; return them.
+
+    A temporary of a live process (a concurrent writer) is left alone.
+    """
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not is_temporary(entry.name):
+            continue
+        try:
+            pid = int(entry.name.split(TEMP_MARK, 1)[1].split("-", 1)[0])
+        except ValueError:
+            continue
+        if not _pid_alive(pid):
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+    return removed
+
 
 def _create_temp(path: Path, suffix: str) -> tuple[int, str]:
     """Create a new file beside ``path``; return its descriptor (read/write) and name.
@@ -26,9 +145,11 @@ def _create_temp(path: Path, suffix: str) -> tuple[int, str]:
     the rest of the lab once renamed), the file gets the permissions ``open(path, "w")`` would
     give it: an existing file's mode, else 0666 minus the umask.
     """
+    remove_orphans(path.parent)
     flags = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
     for _ in range(100):
-        tmp = str(path.parent / f".{path.name}.{secrets.token_hex(6)}{suffix}")
+        tmp = str(path.parent / f".{path.name}{TEMP_MARK}{os.getpid()}-{secrets.token_hex(6)}"
+                                f"{suffix}")
         try:
             fd = os.open(tmp, flags, 0o666)
         except FileExistsError:
@@ -51,17 +172,22 @@ def atomic_write(path: str | Path, mode: str = "w", **open_kwargs: object) -> It
     'hello'
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = _create_temp(path, ".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = _create_temp(path, ".tmp")
+    except OSError as exc:
+        raise _output_error(path, exc) from exc
     try:
         with os.fdopen(fd, mode, **open_kwargs) as f:  # type: ignore[call-overload]
             yield f
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno in _PLACE_ERRNOS:
+            raise _output_error(path, exc) from exc
         raise
 
 
@@ -70,15 +196,20 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path to hand to a library writer (e.g. ``DataFrame.to_parquet``); it is
     renamed to ``path`` when the block succeeds and removed otherwise."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = _create_temp(path, path.suffix)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = _create_temp(path, path.suffix)
+    except OSError as exc:
+        raise _output_error(path, exc) from exc
     os.close(fd)
     try:
         yield Path(tmp)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.errno in _PLACE_ERRNOS:
+            raise _output_error(path, exc) from exc
         raise
 
 
@@ -102,6 +233,43 @@ def json_safe(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     return value
+
+
+def read_json_object(path: str | Path, expected: str = "a JSON object") -> dict[str, Any]:
+    """A JSON object from a file, or one :class:`~humrep_lab.errors.InputFormatError` naming the
+    file: missing, a folder, not UTF-8, malformed (with its line), NaN/Infinity (not JSON), or
+    not an object at the top."""
+    from humrep_lab.errors import InputFormatError
+
+    path = Path(path)
+    if path.is_dir():
+        raise InputFormatError("is a folder", path=path, expected=expected)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise InputFormatError("no such file", path=path, expected=expected) from None
+    except OSError as exc:
+        raise InputFormatError(f"cannot read ({exc.strerror or exc.__class__.__name__})",
+                               path=path, expected=expected) from None
+    except UnicodeDecodeError as exc:
+        raise InputFormatError(f"not UTF-8 text (byte {exc.start})", path=path,
+                               expected=expected) from None
+
+    def refuse(name: str) -> None:
+        raise ValueError(f"{name} is not JSON")
+
+    try:
+        data = json.loads(text, parse_constant=refuse)
+    except json.JSONDecodeError as exc:
+        raise InputFormatError(f"malformed JSON: {exc.msg} at column {exc.colno}", path=path,
+                               line=exc.lineno, expected=expected) from None
+    except (ValueError, RecursionError) as exc:
+        raise InputFormatError(f"not strict JSON ({exc})", path=path, expected=expected
+                               ) from None
+    if not isinstance(data, dict):
+        raise InputFormatError(f"the top level is a JSON {type(data).__name__}", path=path,
+                               expected=expected)
+    return data
 
 
 def write_json(path: str | Path, data: Any) -> None:

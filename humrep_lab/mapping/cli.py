@@ -22,6 +22,9 @@ def _slow_down(text: str) -> float | str:
     return "auto" if text.strip().lower() == "auto" else _factor(text)
 
 
+_count = number(int, minimum=0, what="a whole number >= 0")
+
+
 def _toolframes(args: argparse.Namespace, humerus_length: float
                 ) -> tuple[np.ndarray, tuple[str, ...]]:
     import numpy as np
@@ -75,17 +78,27 @@ def _cell_settings(args: argparse.Namespace, traj):
 def _map(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from humrep_lab.fileio import output_folder
     from humrep_lab.kernels import notify_if_compiling
+    from humrep_lab.manifest import invalidate
     from humrep_lab.mapping.optimize import apply_tolerance
-    from humrep_lab.mapping.report import read_warm_start, write_outputs
+    from humrep_lab.mapping.report import read_warm_start, trial_name, unit_files, write_outputs
     from humrep_lab.mapping.sweep import SweepResult, check_trial, map_toolframes
     from humrep_lab.motion.io import read_trajectory
 
     path = Path(args.trial)
     traj = read_trajectory(path, side=args.side)
     check_trial(traj, path)
+    if traj.humerus_length is None:
+        print(f"warning: {path}: no humerus length in the trial; assuming "
+              f"{traj.humerus_length_or_default:g} m (virtual tool frames, the program's distal "
+              "point), recorded as humerus_length_assumed_m", file=sys.stderr)
     T_EE_H, labels = _toolframes(args, traj.humerus_length_or_default)
     warm = read_warm_start(args.warm_start) if args.warm_start else None
+    # every input is read: retire the unit this run replaces, so that a failure from here on
+    # leaves nothing a later stage could take for this run's result
+    output_folder(args.out)
+    invalidate(args.out, trial_name(path), unit_files(trial_name(path)))
     notify_if_compiling()
     settings, specimen = _cell_settings(args, traj)
     kwargs = {"warm_start": warm, "progress": _progress("mapping"), "settings": settings,
@@ -135,8 +148,11 @@ def _map(args: argparse.Namespace) -> int:
         print(f"{path.name}: {state}")
         print(f"  tool frame {sweep.best} ({labels[sweep.best]}), "
               f"{int(sweep.feasible.sum())}/{len(labels)} tool frames feasible")
-        print("  peak speed / limit: " + ", ".join(
-            f"J{j + 1} {u:.0%}" for j, u in enumerate(r.peak_utilisation)))
+        if np.isfinite(r.peak_utilisation).all():
+            print("  peak speed / limit: " + ", ".join(
+                f"J{j + 1} {u:.0%}" for j, u in enumerate(r.peak_utilisation)))
+        else:                                   # unreachable frames: no joint path to rate
+            print("  peak speed / limit: not computed (the path is not reachable)")
         if slow is not None:
             F = slow["factor"]
             print(f"  slowed down {F:.3f}x: accelerations and inertial loads x {1 / F ** 2:.3f}"
@@ -156,9 +172,11 @@ def _map(args: argparse.Namespace) -> int:
 
 
 def _library(args: argparse.Namespace) -> int:
+    from humrep_lab.fileio import output_folder
     from humrep_lab.kernels import notify_if_compiling
     from humrep_lab.mapping.library import Preparation, map_library
 
+    output_folder(args.out)
     notify_if_compiling()
     prep = Preparation(window=args.window, start_s=args.start, end_s=args.end,
                        despike=args.despike, remove_progression=args.remove_progression,
@@ -177,17 +195,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("trial", metavar="TRIAL", help="any readable trajectory file")
     p.add_argument("--toolframe", metavar="TF.csv",
                    help="tool frame(s): 16 numbers per row, 4x4 row-major, metres")
-    p.add_argument("--toolframes", type=int, default=0, metavar="N",
-                   help="also sweep N virtual tool frames (36: the paper's set)")
+    p.add_argument("--toolframes", type=_count, default=0, metavar="N",
+                   help="also sweep N virtual tool frames, a multiple of 3 (36: the paper's "
+                        "set; default: 0, none)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--side", choices=("right", "left"), default=None)
+    p.add_argument("--side", choices=("right", "left"), default=None,
+                   help="which humerus, for sources holding both (default: the file's, else "
+                        "right)")
     p.add_argument("--warm-start", metavar="MAPPING.json",
                    help="re-optimize from a previous mapping of this trial (e.g. for the "
                         "physical tool frame measured after clamping): gradient-based, local")
     p.add_argument("--pos-tol-mm", type=_tolerance, default=0.0, metavar="MM",
-                   help="humerus position tolerance within which joint-speed peaks are shaved")
+                   help="humerus position tolerance in mm within which joint-speed peaks are "
+                        "shaved (default: 0, exact)")
     p.add_argument("--rot-tol-deg", type=_tolerance, default=0.0, metavar="DEG",
-                   help="humerus orientation tolerance for the same")
+                   help="humerus orientation tolerance in degrees for the same (default: 0)")
     p.add_argument("--json", action="store_true", help="last stdout line: one JSON summary")
     p.add_argument("--slow-down", type=_slow_down, default=None, metavar="F|auto",
                    help="stretch time by F, or 'auto': the smallest factor over the whole "
@@ -203,12 +225,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     lib = sub.add_parser("library", help="batch work over a folder of trials")
     lsub = lib.add_subparsers(dest="library_command", metavar="SUBCOMMAND", required=True)
     lm = lsub.add_parser("map", help="map every trial against every tool frame in parallel")
-    lm.add_argument("trials", metavar="DIR_OF_TRIALS")
-    lm.add_argument("--out", required=True, metavar="DIR")
-    lm.add_argument("--toolframes", type=int, default=36, metavar="N")
-    lm.add_argument("--jobs", type=int, default=0, metavar="N",
-                    help="worker processes (default: all cores)")
-    lm.add_argument("--side", choices=("right", "left"), default=None)
+    lm.add_argument("trials", metavar="DIR_OF_TRIALS",
+                    help="folder searched recursively for trial files")
+    lm.add_argument("--out", required=True, metavar="DIR",
+                    help="output folder (per-trial outputs, feasibility.csv, library.json)")
+    lm.add_argument("--toolframes", type=_count, default=36, metavar="N",
+                    help="virtual tool frames per trial, a multiple of 3 (default: 36)")
+    lm.add_argument("--jobs", type=_count, default=0, metavar="N",
+                    help="worker processes (default: 0, all cores)")
+    lm.add_argument("--side", choices=("right", "left"), default=None,
+                    help="which humerus, for sources holding both (default: the file's, else "
+                         "right)")
     lm.add_argument("--window", action="store_true",
                     help="map each trial's activity window (as motion convert does)")
     lm.add_argument("--start", type=float, default=None, metavar="S", help="window start (s)")

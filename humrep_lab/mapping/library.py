@@ -22,7 +22,7 @@ import pandas as pd
 
 from humrep_lab import __version__
 from humrep_lab.errors import HumrepError, InputFormatError
-from humrep_lab.fileio import atomic_path, atomic_write
+from humrep_lab.fileio import atomic_path, atomic_write, is_temporary
 from humrep_lab.mapping.optimize import MappingSettings, settings_dict
 from humrep_lab.mapping.report import SUFFIXES, finite, trial_name
 
@@ -30,13 +30,15 @@ TRIAL_SUFFIXES = tuple(s for s in SUFFIXES if s not in (".txt",))
 
 
 def find_trials(folder: Path) -> list[Path]:
-    """Trial files below ``folder`` (recursively), sorted; outputs of ours are skipped."""
+    """Trial files below ``folder`` (recursively), sorted; outputs of ours and temporaries of
+    interrupted writes are skipped."""
     if not folder.is_dir():
         raise InputFormatError("not a folder", path=folder, expected="a folder of trials")
     out = []
     for p in sorted(folder.rglob("*")):
         name = p.name
-        if (not p.is_file() or ".joints." in name or name.endswith(".mapping.json")
+        if (not p.is_file() or is_temporary(p) or ".joints." in name
+                or name.endswith((".mapping.json", ".manifest.json"))
                 or name == "feasibility.csv"):
             continue
         if name.endswith(TRIAL_SUFFIXES) or name.endswith("._V3D.c3d.txt"):

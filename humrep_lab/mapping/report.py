@@ -11,9 +11,11 @@ import numpy as np
 from humrep_lab import __version__
 from humrep_lab.cell.specimen import Specimen
 from humrep_lab.fileio import atomic_write
+from humrep_lab.manifest import invalidate, write_manifest
 from humrep_lab.mapping.optimize import JOINTS, MappingResult, settings_dict
 from humrep_lab.mapping.sweep import SweepResult
 from humrep_lab.motion.formats.seed import write_joint_table, write_joints
+from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
 from humrep_lab.robot.conventions import to_xyzwpr
 
 SUFFIXES = (".smoothFrames.txt", "._V3D.c3d.txt", ".txt", ".csv", ".parquet", ".amc", ".c3d")
@@ -87,17 +89,64 @@ def clearance_summary(r: MappingResult) -> dict | None:
                           and r.min_clearance_m >= r.scene.margin)}
 
 
+REPORT_EXPECTED = "a <name>.mapping.json written by humrep map"
+
+
+def find_report(folder: str | Path) -> Path:
+    """The one ``<name>.mapping.json`` in ``folder`` (temporaries of interrupted writes are not
+    reports)."""
+    from humrep_lab.errors import InputFormatError
+    from humrep_lab.fileio import is_temporary
+
+    found = sorted(p for p in Path(folder).glob("*.mapping.json") if not is_temporary(p))
+    if len(found) != 1:
+        raise InputFormatError(f"{len(found)} mapping reports in the folder", path=folder,
+                               expected="exactly one <name>.mapping.json")
+    return found[0]
+
+
+def read_report(path: str | Path) -> dict:
+    """A ``<name>.mapping.json`` (or the one in a folder), checked for what later stages use:
+    ``T_EE_H`` and ``placement.T_R_MC`` finite 4x4 poses, ``humerus_length_m`` null or in
+    (0, 1) m, ``feasible`` a boolean. One :class:`InputFormatError` naming the file otherwise."""
+    from humrep_lab.errors import InputFormatError
+    from humrep_lab.fileio import read_json_object
+
+    path = find_report(path) if Path(path).is_dir() else Path(path)
+    report = read_json_object(path, REPORT_EXPECTED)
+    try:
+        T = np.array(report["T_EE_H"], dtype=float)
+        T_R_MC = np.array(report["placement"]["T_R_MC"], dtype=float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputFormatError(f"not a mapping report: missing or malformed field "
+                               f"({exc.__class__.__name__}: {exc})",
+                               path=path, field="T_EE_H/placement.T_R_MC",
+                               expected="4x4 lists of numbers") from None
+    for field, M in (("T_EE_H", T), ("placement.T_R_MC", T_R_MC)):
+        if M.shape != (4, 4) or not np.isfinite(M).all():
+            raise InputFormatError(f"shape {M.shape}" + (", not all finite"
+                                                         if M.shape == (4, 4) else ""),
+                                   path=path, field=field, expected="a finite 4x4 pose")
+    length = report.get("humerus_length_m")
+    if length is not None and not (isinstance(length, int | float) and 0 < length < 1.0):
+        raise InputFormatError(f"{length!r}", path=path, field="humerus_length_m",
+                               expected="null or a length in metres in (0, 1)")
+    if not isinstance(report.get("feasible", False), bool):
+        raise InputFormatError(f"{report['feasible']!r}", path=path, field="feasible",
+                               expected="true or false")
+    return report
+
+
 def read_warm_start(path: str | Path) -> tuple[np.ndarray, int]:
     """Placement ``x`` and branch of a previous ``<name>.mapping.json`` (for ``--warm-start``)."""
     from humrep_lab.errors import InputFormatError
+    from humrep_lab.fileio import read_json_object
 
+    data = read_json_object(path, REPORT_EXPECTED)
     try:
-        data = json.loads(Path(path).read_text())
         pl = data["placement"]
         x = np.r_[np.radians(float(pl["yaw_deg"])), [float(v) for v in pl["centroid_in_base_m"]]]
         branch = int(data["branch"]["index"])
-    except FileNotFoundError:
-        raise InputFormatError("no such file", path=path) from None
     except (ValueError, KeyError, TypeError) as exc:
         raise InputFormatError(f"not a mapping report ({exc.__class__.__name__}: {exc})",
                                path=path, expected="a <name>.mapping.json written by humrep map"
@@ -112,7 +161,10 @@ def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Pat
                   *, humerus_length: float | None = None,
                   write_joints_when_infeasible: bool = False, specimen: Specimen | None = None,
                   name: str | None = None, extra: dict | None = None) -> dict:
-    """Write the chosen mapping's files into ``out_dir``; return the report written.
+    """Write the chosen mapping's files into ``out_dir`` as one unit; return the report.
+
+    The unit it replaces is invalidated first (manifest, then its files: an infeasible result
+    leaves no earlier joints behind); the manifest (``<name>.manifest.json``) is written last.
 
     ``humerus_length`` (m, from the trial) is recorded for the later stages (the distal point
     used by the subsampling)."""
@@ -126,6 +178,8 @@ def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Pat
         "toolframe_index": sweep.best,
         "toolframe_label": sweep.labels[sweep.best],
         "humerus_length_m": humerus_length,
+        # the trial had none: later stages (virtual tool frames, distal point) assume this
+        "humerus_length_assumed_m": None if humerus_length else DEFAULT_HUMERUS_LENGTH_M,
         **result_summary(r),
         "sweep": [{"toolframe_index": k, "label": lab, "feasible": x.feasible,
                    "cost": finite(x.cost, 4),
@@ -142,12 +196,20 @@ def write_outputs(sweep: SweepResult, trial_path: str | Path, out_dir: str | Pat
         "joints_convention": "URDF, rad (FANUC J3 = q3 - q2)",
         "humrep_lab_version": __version__,
     }
+    invalidate(out, name, unit_files(name))       # nothing of an earlier run survives
     wrote = []
     if r.feasible or write_joints_when_infeasible:
         write_joints(out / f"{name}.joints.txt", r.q)
         write_joint_table(out / f"{name}.joints.parquet", r.times, r.q)
         wrote = [f"{name}.joints.txt", f"{name}.joints.parquet"]
-    report["outputs"] = [*wrote, f"{name}.mapping.json"]
+    report["outputs"] = [*wrote, f"{name}.mapping.json", f"{name}.manifest.json"]
     with atomic_write(out / f"{name}.mapping.json") as f:
         json.dump(report, f, indent=2, allow_nan=False)
+    write_manifest(out, name, "map", [*wrote, f"{name}.mapping.json"],
+                   feasible=bool(r.feasible), settings=report["settings"])
     return report
+
+
+def unit_files(name: str) -> tuple[str, ...]:
+    """The files one ``map`` run writes for trial ``name`` (besides its manifest)."""
+    return (f"{name}.joints.txt", f"{name}.joints.parquet", f"{name}.mapping.json")

@@ -40,7 +40,10 @@ class SweepResult:
 
 
 def check_trial(traj: Trajectory, path: str | Path) -> None:
-    """Refuse a trial that cannot be mapped: fewer than 3 frames or NaN/inf humerus poses."""
+    """Refuse a trial that cannot be mapped: fewer than 3 frames, NaN/inf humerus poses, or
+    implausible units (:mod:`humrep_lab.motion.plausibility`)."""
+    from humrep_lab.motion.plausibility import check_plausible
+
     if len(traj) < 3:
         raise InputFormatError(f"{len(traj)} frame(s)", path=path,
                                expected="at least 3 frames to map")
@@ -49,6 +52,7 @@ def check_trial(traj: Trajectory, path: str | Path) -> None:
         first = np.flatnonzero(bad)[:5].tolist()
         raise InputFormatError(f"{int(bad.sum())} humerus pose(s) are NaN/inf (frames {first})",
                                path=path, expected="finite poses: fill or window out gaps first")
+    check_plausible(traj, path)
 
 
 def choose(results: tuple[MappingResult, ...] | list[MappingResult]) -> int:

@@ -72,6 +72,7 @@ def summarize(traj: Trajectory) -> dict[str, Any]:
 
     from humrep_lab.motion.activities import activity_of
     from humrep_lab.motion.kinematics import humerus_elevation, kinematics
+    from humrep_lab.motion.plausibility import problems
 
     act = activity_of(traj)
     finite = np.isfinite(traj.T_lab_humerus).all(axis=(1, 2))
@@ -110,6 +111,7 @@ def summarize(traj: Trajectory) -> dict[str, Any]:
         "events": {k: list(v) for k, v in traj.events.items()},
         "glitches": glitches,
         "note": note,
+        "implausible": problems(traj),
     }
 
 
@@ -146,6 +148,7 @@ def _info(args: argparse.Namespace) -> int:
         lines += [f"              {m}" for m in msgs[1:]]
     if info["note"]:
         lines.append(f"note          {info['note']}")
+    lines += [f"IMPLAUSIBLE   {p}" for p in info["implausible"]]
     print("\n".join(lines))
     return 0
 
@@ -154,6 +157,8 @@ _OUT_SUFFIXES = (".smoothframes.txt", ".csv", ".parquet")
 
 
 def _convert(args: argparse.Namespace) -> int:
+    from humrep_lab.fileio import output_file, refuse_overwriting_input
+    from humrep_lab.motion.plausibility import check_plausible
     from humrep_lab.motion.prepare import prepare
 
     out = Path(args.out)
@@ -165,23 +170,51 @@ def _convert(args: argparse.Namespace) -> int:
                                augment=0 if args.augment is None else args.augment,
                                remove_progression=args.remove_progression,
                                despike=args.despike, slow_down=args.slow_down)
+    refuse_overwriting_input([args.file], out)
+    output_file(out)
     traj = _read(args.file, args.side)
+    check_plausible(traj, args.file)
+    mirrored = args.to_right and traj.side == "left"
+    if mirrored:
+        from humrep_lab.motion.mirror import mirror_to_right
+
+        traj = mirror_to_right(traj)
     provenance: dict[str, Any]
     traj, provenance = prepare(traj, settings)
+    if mirrored:
+        provenance["operations"].insert(0, {
+            "op": "mirror_to_right", "plane": "sagittal, from the thorax",
+            "note": "left arm mirrored: axial rotation and torsion have the right-arm sign"})
     provenance["input"] = str(args.file)
     where = _write(traj, out, provenance)
-    steps = " -> ".join(op["op"] for op in provenance["operations"]) or "no processing"
-    print(f"wrote {out} ({len(traj)} frames, {traj.rate:.4g} Hz; {steps}"
-          + (f"; provenance in {where}" if where else "") + ")")
+    steps = " -> ".join(op["op"] + (f" (skipped: {op['skipped']})" if "skipped" in op else "")
+                        for op in provenance["operations"]) or "no processing"
+    if args.json:
+        print(json.dumps({"file": str(args.file), "out": str(out), "frames": len(traj),
+                          "rate_hz": round(float(traj.rate), 6),
+                          "operations": [op["op"] for op in provenance["operations"]
+                                         if "skipped" not in op],
+                          "skipped": {op["op"]: op["skipped"] for op in provenance["operations"]
+                                      if "skipped" in op},
+                          "provenance": str(where) if where else None}))
+    else:
+        print(f"wrote {out} ({len(traj)} frames, {traj.rate:.4g} Hz; {steps}"
+              + (f"; provenance in {where}" if where else "") + ")")
     return 0
 
 
 def _plot(args: argparse.Namespace) -> int:
+    from humrep_lab.fileio import output_file, refuse_overwriting_input
     from humrep_lab.motion.plot import plot_trajectory
 
+    refuse_overwriting_input([args.file], args.out)
+    output_file(args.out)
     traj = _read(args.file, args.side)
     path = plot_trajectory(traj, args.out)
-    print(f"wrote {path}")
+    if args.json:
+        print(json.dumps({"file": str(args.file), "out": str(path), "frames": len(traj)}))
+    else:
+        print(f"wrote {path}")
     return 0
 
 
@@ -239,10 +272,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "keeps accelerations and loads, keeps the motion in place)")
     c.add_argument("--augment", type=_frames, nargs="?", const=AUTO, metavar="N",
                    help="ramp-up/slow-down of N frames per side (alone: activity default)")
+    c.add_argument("--to-right", action="store_true",
+                   help="mirror a left arm into the right-arm convention (sagittal plane from "
+                        "the thorax) so that axial rotation and torsion pool with right arms "
+                        "(default: as recorded)")
+    c.add_argument("--json", action="store_true", help="print one JSON line (what was written)")
     c.set_defaults(func=_convert)
 
     c = cmds.add_parser("plot", help="pose, velocity and acceleration over time")
     common(c)
     c.add_argument("--out", required=True, metavar="PNG", help="image file (.png/.pdf/.svg)")
+    c.add_argument("--json", action="store_true", help="print one JSON line (what was written)")
     c.set_defaults(func=_plot)
 

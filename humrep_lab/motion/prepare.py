@@ -59,6 +59,10 @@ def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, di
                         "margin_frames": act_settings.margin_frames, "frames": len(traj),
                         "widened_frames": list(widened),
                         "widened_s": [round(w / rate, 9) for w in widened]})
+        else:                        # said, not silent: the whole trial goes on
+            ops.append({"op": "activity_window", "activity": act.value, "skipped":
+                        "no events found for a window: the whole trial is kept",
+                        "frames": len(traj)})
 
     if settings.despike:
         traj, record = despike(traj)

@@ -9,48 +9,100 @@ import sys
 from pathlib import Path
 
 from humrep_lab import __version__
+from humrep_lab.cliargs import number
 from humrep_lab.errors import InputFormatError
 from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
+
+_fraction = number(float, minimum=0, inclusive=False, maximum=1, what="a fraction in (0, 1]")
+_cnt = number(int, minimum=0, maximum=100, what="a CNT value 0..100")
+_positive = number(float, minimum=0, inclusive=False, what="a number > 0")
+_nonneg = number(float, minimum=0, what="a number >= 0")
+_index = number(int, minimum=0, what="a frame number >= 0")
+_rate = number(float, minimum=0, inclusive=False, what="a rate > 0 Hz")
+_length = number(float, minimum=0, inclusive=False, what="a length > 0 m")
+
+
+def _unit_name(source: Path) -> tuple[str, Path | None, Path]:
+    """(trial name, mapping report or None, joints file) of a ``program`` input: a mapping
+    folder, a ``.joints.parquet`` or a ``.joints.txt``. Temporaries of interrupted writes are
+    not reports."""
+    from humrep_lab.mapping.report import find_report
+
+    if source.is_dir():
+        report = find_report(source)
+        name = report.name[: -len(".mapping.json")]
+        return name, report, source / f"{name}.joints.parquet"
+    if not source.exists():
+        raise InputFormatError("no such file or folder", path=source,
+                               expected="a mapping folder, <name>.joints.parquet or .joints.txt")
+    if not source.name.endswith((".joints.parquet", ".txt")):
+        raise InputFormatError("unknown input", path=source,
+                               expected="a mapping folder, <name>.joints.parquet or .joints.txt")
+    name = source.name.split(".joints.")[0] if ".joints." in source.name else source.stem
+    report = source.with_name(f"{name}.mapping.json")
+    return name, (report if report.exists() else None), source
+
+
+def _read_report(path: Path) -> dict:
+    """A ``<name>.mapping.json`` checked for what ``program`` uses; only a feasible one."""
+    from humrep_lab.mapping.report import read_report
+
+    report = read_report(path)
+    if report.get("feasible") is not True:
+        raise InputFormatError("the mapping is not feasible: no program is written from it",
+                               path=path, field="feasible",
+                               expected="a feasible mapping (humrep map exit 0)")
+    return report
 
 
 def _mapping_source(source: Path, args: argparse.Namespace):
     """(name, times, q, T_EE_H, humerus_length, mapping_json or None) from a mapping folder,
-    a ``.joints.parquet`` or a ``.joints.txt`` (with --rate, --toolframe, --humerus-length)."""
+    a ``.joints.parquet`` or a ``.joints.txt`` (with --rate, --toolframe, --humerus-length).
+
+    A joints file that belongs to a ``map`` run (its report or manifest beside it) is used only
+    if the run's manifest vouches for it: present, feasible, every hash matching — so joints of
+    an earlier run are never paired with a later report."""
     import numpy as np
 
+    from humrep_lab.manifest import StaleResultError, manifest_path, read_manifest
     from humrep_lab.motion.formats.seed import read_joint_table, read_joints, read_tool_frames
 
-    report, jpath = None, source
-    if source.is_dir():
-        found = sorted(source.glob("*.mapping.json"))
-        if len(found) != 1:
-            raise InputFormatError(f"{len(found)} mapping reports in the folder", path=source,
-                                   expected="exactly one <name>.mapping.json")
-        report_path = found[0]
-        report = json.loads(report_path.read_text())
-        name = report_path.name[: -len(".mapping.json")]
-        jpath = source / f"{name}.joints.parquet"
-        if not jpath.exists():
-            raise InputFormatError("no joint trajectory beside the report", path=jpath,
-                                   expected="a feasible mapping (humrep map writes it)")
-    name = jpath.name.split(".joints.")[0] if ".joints." in jpath.name else jpath.stem
+    name, report_path, jpath = _unit_name(source)
+    report = _read_report(report_path) if report_path is not None else None
+    if report is not None or manifest_path(jpath.parent, name).exists():
+        man = read_manifest(jpath.parent, name, kind="map",
+                            require=(f"{name}.mapping.json",))
+        if not man.feasible:
+            raise StaleResultError(f"{man.path}: the mapping is not feasible: no program is "
+                                   "written from it")
+        if jpath.name not in man.files:
+            raise StaleResultError(f"{jpath}: not an output of the mapping {man.path.name} "
+                                   "vouches for (stale or from another run)")
     if jpath.name.endswith(".joints.parquet"):
         times, q = read_joint_table(jpath)
-    elif jpath.name.endswith(".txt"):
-        if not jpath.exists():
-            raise InputFormatError("no such file", path=jpath)
+    else:
         q = read_joints(jpath)
         times = np.arange(len(q)) / args.rate
-    else:
-        raise InputFormatError("unknown input", path=jpath,
-                               expected="a mapping folder, <name>.joints.parquet or .joints.txt")
     if report is not None:
         T_EE_H = np.array(report["T_EE_H"], dtype=float)
         length = report.get("humerus_length_m") or args.humerus_length
     else:
         T_EE_H = read_tool_frames(args.toolframe)[0] if args.toolframe else np.eye(4)
         length = args.humerus_length
+    if length is None:
+        length = DEFAULT_HUMERUS_LENGTH_M
+        print(f"warning: {source}: no humerus length recorded or given; assuming {length:g} m "
+              "for the distal point, recorded as humerus_length_assumed_m", file=sys.stderr)
+        args.humerus_length_assumed_m = length
     return name, times, q, T_EE_H, float(length), report
+
+
+def program_unit(prog_name: str) -> tuple[str, tuple[str, ...]]:
+    """The manifest name and the files of one ``program`` run."""
+    from humrep_lab.program.motion_program import init_name
+
+    return (f"{prog_name}.program",
+            (f"{prog_name}.LS", f"{init_name(prog_name)}.LS", f"{prog_name}.program.json"))
 
 
 def _program(args: argparse.Namespace) -> int:
@@ -71,11 +123,19 @@ def _program(args: argparse.Namespace) -> int:
     if len(args.items) != 1:
         raise InputFormatError(f"{len(args.items)} inputs", field="MAPPING_DIR_OR_JOINTS",
                                expected="one mapping folder or joints file")
-    from humrep_lab.fileio import atomic_write
+    from humrep_lab.fileio import atomic_write, output_folder
+    from humrep_lab.manifest import invalidate, write_manifest
     from humrep_lab.program.motion_program import ProgramSettings, build_program, to_tp
-    from instruments.fanuc.ls import program_name, save_ls, validate
+    from instruments.fanuc.ls import MAX_NAME_LENGTH, program_name, save_ls, validate
 
     source = Path(args.items[0])
+    name = _unit_name(source)[0]
+    out = output_folder(args.out)
+    # names leave room for the _INIT suffix of the start program
+    prog_name = args.name or program_name(name, max_length=MAX_NAME_LENGTH - len("_INIT"))
+    unit, unit_files = program_unit(prog_name)
+    # a failed or invalid run leaves no earlier program that `program check` could pass
+    invalidate(out, unit, unit_files)
     name, times, q, T_EE_H, length, report = _mapping_source(source, args)
     settings = ProgramSettings(keep=args.keep, uniform=args.uniform, cnt=args.cnt,
                                timing=args.timing, move=args.move,
@@ -84,7 +144,6 @@ def _program(args: argparse.Namespace) -> int:
                                uframe=args.uframe, itp_quantize=not args.no_itp,
                                min_segment_s=None if args.min_segment_ms is None
                                else args.min_segment_ms / 1000.0)
-    prog_name = args.name or program_name(name)
     choice = None
     if args.waypoints == "auto" and not args.uniform and args.timing == "sec":
         from humrep_lab.program.choose import choose_waypoints
@@ -98,7 +157,6 @@ def _program(args: argparse.Namespace) -> int:
         settings = mp.settings
     main, init = to_tp(mp)
     check = validate(main, init=init)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     if check.ok:
@@ -119,6 +177,7 @@ def _program(args: argparse.Namespace) -> int:
         "indices": mp.indices.tolist(),
         "durations_s": [round(float(d), 6) for d in mp.durations_s],
         "T_EE_H": mp.T_EE_H.tolist(), "humerus_length_m": length,
+        "humerus_length_assumed_m": getattr(args, "humerus_length_assumed_m", None),
         "mapping": report and {"file": report.get("file"), "T_R_MC": report["placement"]["T_R_MC"]},
         "settings": {**{k: getattr(settings, k) for k in settings.__dataclass_fields__},
                      "min_segment_in_effect_s": settings.min_segment},
@@ -131,6 +190,8 @@ def _program(args: argparse.Namespace) -> int:
         for p in check.errors:
             print(f"  {p}", file=sys.stderr)
         return 1
+    write_manifest(out, unit, "program", [*written, f"{prog_name}.program.json"],
+                   feasible=True, settings=summary["settings"])
     line = {k: summary[k] for k in ("name", "files", "valid", "points_kept",
                                     "programmed_duration_s", "segment_ms", "subsampling_errors")}
     line["waypoints"] = choice["reason"] if choice else mp.subsample.method
@@ -165,6 +226,7 @@ def _check(path: Path, cell_path: str | None = None) -> int:
     from instruments.fanuc.clearance import check_clearance
     from instruments.fanuc.ls import load_ls, validate
 
+    _check_unit(path)
     program = load_ls(path)
     init_path = path.with_name(f"{path.stem}_INIT{path.suffix}")
     init = load_ls(init_path) if init_path.exists() and not path.stem.endswith("_INIT") else None
@@ -189,9 +251,49 @@ def _check(path: Path, cell_path: str | None = None) -> int:
     return 0 if not errors else 1
 
 
+def _check_unit(path: Path) -> None:
+    """Refuse a program ``humrep program`` wrote whose unit is stale or half-replaced: its
+    report or manifest is beside it, and the manifest does not vouch for the file's bytes."""
+    from humrep_lab.manifest import StaleResultError, manifest_path, read_manifest
+
+    stem = path.stem[: -len("_INIT")] if path.stem.upper().endswith("_INIT") else path.stem
+    unit = program_unit(stem)[0]
+    ours = (path.with_name(f"{stem}.program.json").exists()
+            or manifest_path(path.parent, unit).exists())
+    if not ours or not path.exists():
+        return                                   # a hand-written or exported program
+    man = read_manifest(path.parent, unit, kind="program")
+    if path.name not in man.files:
+        raise StaleResultError(f"{path}: not among the programs {man.path.name} vouches for "
+                               "(stale or from another run)")
+
+
+MAX_SIMULATED_S = 3600.0     # the controller model samples every 8 ms: a bound on its memory
+
+
+def _refuse_endless(program, path: Path) -> None:
+    """Refuse a program whose programmed motion times add up to more than an hour (e.g. a
+    ``999999999999sec`` segment): no replay lasts that long, and simulating it would not fit in
+    memory."""
+    from instruments.fanuc.tp import Motion
+
+    total = 0.0
+    for item in program.body:
+        if isinstance(item, Motion) and item.unit in ("sec", "msec"):
+            seconds = item.speed / (1000.0 if item.unit == "msec" else 1.0)
+            total += seconds
+            if total > MAX_SIMULATED_S:
+                raise InputFormatError(
+                    f"motion times add up to more than {MAX_SIMULATED_S:g} s (segment "
+                    f"P[{item.position}]: {item.speed:g} {item.unit})", path=path,
+                    field=f"/MN line {item.line}",
+                    expected=f"a replay shorter than {MAX_SIMULATED_S:g} s")
+
+
 def _simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from humrep_lab.fileio import output_file, refuse_overwriting_input
     from humrep_lab.geometry import log_so3
     from humrep_lab.motion.formats.seed import read_joint_table, write_joint_table
     from humrep_lab.robot import fk, m20ia
@@ -199,7 +301,10 @@ def _simulate(args: argparse.Namespace) -> int:
     from instruments.fanuc.ls import load_ls
 
     path = Path(args.program)
+    refuse_overwriting_input([path], args.out)
+    output_file(args.out)
     program = load_ls(path)
+    _refuse_endless(program, path)
     settings = None
     if args.plant:
         from instruments.fanuc.plant import load_plant
@@ -266,39 +371,80 @@ def _simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_parser(prog: str) -> argparse.ArgumentParser:
+    """The help of ``program check`` (parsed by ``program`` itself, which takes ``check FILE.LS``
+    as its positional items)."""
+    c = argparse.ArgumentParser(
+        prog=f"{prog} check", description="validate a FANUC .LS program (ours or hand-written): "
+        "joint limits in the controller's convention, timed segment speeds, CNT/%/ACC, "
+        "positions, UF/UT, reachability, the start pose against NAME_INIT.LS beside it; a "
+        "program humrep wrote is also checked against its manifest (stale or edited: exit 2). "
+        "Exit 0 valid, 1 invalid, 2 unreadable or stale.")
+    c.add_argument("file", metavar="FILE.LS", help="the program to validate")
+    return c
+
+
+class _ProgramHelp(argparse.Action):
+    """``-h``: the help of ``program``, or of ``program check`` after ``check``."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        items = getattr(namespace, "items", None) or []
+        if items[:1] == ["check"]:
+            _check_parser(parser.prog).print_help()
+        else:
+            parser.print_help()
+        parser.exit()
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``program`` and ``simulate`` to the top-level parser."""
     p = sub.add_parser("program", help="write FANUC .LS programs from a mapping "
-                                       "(or: program check FILE.LS; program refine ...)")
+                                       "(or: program check FILE.LS; program refine ...)",
+                       add_help=False)
+    p.add_argument("-h", "--help", action=_ProgramHelp, nargs=0,
+                   help="show this help (`program check --help`: the check's) and exit")
     p.add_argument("items", nargs="+", metavar="MAPPING_DIR_OR_JOINTS",
                    help="a mapping folder or joints file; or `check FILE.LS`; or `refine`")
-    p.add_argument("--out", default=".", metavar="DIR")
-    p.add_argument("--keep", type=float, default=0.2, help="fraction of frames kept")
-    p.add_argument("--uniform", action="store_true", help="uniform instead of non-uniform")
+    p.add_argument("--out", default=".", metavar="DIR",
+                   help="output folder (default: the current folder)")
+    p.add_argument("--keep", type=_fraction, default=0.2, metavar="F",
+                   help="fraction of frames kept as waypoints, 0 < F <= 1 (default: 0.2)")
+    p.add_argument("--uniform", action="store_true",
+                   help="uniform instead of non-uniform waypoints (default: non-uniform)")
     p.add_argument("--waypoints", choices=("auto", "nonuniform", "uniform"), default="auto",
                    help="auto (default, sec timing): build uniform, non-uniform and non-uniform "
                         "with the minimum segment, predict each replay on the planner's "
                         "controller model, keep the best on the study's metrics")
-    p.add_argument("--cnt", type=int, default=100)
-    p.add_argument("--timing", choices=("sec", "speed"), default="sec")
-    p.add_argument("--move", choices=("J", "L"), default="J")
-    p.add_argument("--multiplier", type=float, default=1.0,
-                   help="speed multiplier for --timing speed (the reference's)")
+    p.add_argument("--cnt", type=_cnt, default=100,
+                   help="CNT termination 0..100 of every waypoint but the last (default: 100)")
+    p.add_argument("--timing", choices=("sec", "speed"), default="sec",
+                   help="segment times (sec) or the reference's speeds (default: sec)")
+    p.add_argument("--move", choices=("J", "L"), default="J",
+                   help="motion type for --timing sec (default: J)")
+    p.add_argument("--multiplier", type=_positive, default=1.0, metavar="M",
+                   help="speed multiplier for --timing speed, the reference's (default: 1.0)")
     p.add_argument("--speed-unit", choices=("deg/sec", "mm/sec"), default="deg/sec",
-                   help="unit of --timing speed (the reference's two program writers)")
-    p.add_argument("--utool", type=int, default=1)
-    p.add_argument("--uframe", type=int, default=0)
-    p.add_argument("--name", default=None, help="program name (default: from the trial)")
-    p.add_argument("--min-segment-ms", type=float, default=None, metavar="MS",
-                   help="drop waypoints closer than MS to the previous one and time no segment "
-                        "shorter (default: the controller model's line processing time, 24 ms); "
-                        "0 keeps the subsampling's choice")
+                   help="unit of --timing speed, the reference's two program writers "
+                        "(default: deg/sec)")
+    p.add_argument("--utool", type=_index, default=1, help="UTOOL number (default: 1)")
+    p.add_argument("--uframe", type=_index, default=0, help="UFRAME number (default: 0)")
+    p.add_argument("--name", default=None,
+                   help="program name (default: from the trial, leaving room for _INIT)")
+    p.add_argument("--min-segment-ms", type=_nonneg, default=None, metavar="MS",
+                   help="drop waypoints closer than MS ms to the previous one and time no "
+                        "segment shorter (default: the controller model's line processing "
+                        "time, 24 ms); 0 keeps the subsampling's choice")
     p.add_argument("--no-itp", action="store_true",
-                   help="keep the recorded segment times instead of whole 8 ms ticks")
-    p.add_argument("--rate", type=float, default=200.0, help="Hz, for a bare .joints.txt")
-    p.add_argument("--toolframe", default=None, help="TF.csv, for a bare joints file")
-    p.add_argument("--humerus-length", type=float, default=DEFAULT_HUMERUS_LENGTH_M,
-                   help="m, if not recorded")
+                   help="keep the recorded segment times instead of whole 8 ms ticks "
+                        "(default: whole ticks)")
+    p.add_argument("--rate", type=_rate, default=200.0, metavar="HZ",
+                   help="sampling rate in Hz of a bare .joints.txt (default: 200)")
+    p.add_argument("--toolframe", default=None, metavar="TF.csv",
+                   help="tool frame of a bare joints file (default: identity)")
+    p.add_argument("--humerus-length", type=_length, default=None,
+                   metavar="M", help="humerus length in m if the mapping has none (default: "
+                                     f"the mapping's, else {DEFAULT_HUMERUS_LENGTH_M} with a "
+                                     "warning)")
     r = p.add_argument_group("program refine (iterative learning from runs)")
     r.add_argument("--desired", default=None, metavar="TRIAL", help="the desired trial")
     r.add_argument("--mapping", default=None, metavar="M.json",
@@ -319,10 +465,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_program)
 
     s = sub.add_parser("simulate", help="predict the execution of a .LS program")
-    s.add_argument("program", metavar="FILE.LS")
-    s.add_argument("--out", required=True, metavar="ACHIEVED.parquet")
+    s.add_argument("program", metavar="FILE.LS", help="the program (.LS) to simulate")
+    s.add_argument("--out", required=True, metavar="ACHIEVED.parquet",
+                   help="achieved joints at the 8 ms interpolation rate (Parquet)")
     s.add_argument("--plant", default=None, metavar="plant.toml",
                    help="execute on a simulated controller with these constants (humrep sim "
-                        "plant) instead of the planner's assumed ones")
-    s.add_argument("--json", action="store_true")
+                        "plant) instead of the planner's assumed ones (default: the planner's)")
+    s.add_argument("--json", action="store_true", help="print one JSON line")
     s.set_defaults(func=_simulate)

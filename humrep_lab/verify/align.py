@@ -21,7 +21,13 @@ stacked signals is ``sum_c cov_c / sqrt(sum_c var_d,c * sum_c var_a,c)``.
    shifts the trial ends by more than a grid sample) the correlation at every integer lag is
    computed at once by FFT, with exact per-lag overlap sums (partial overlaps are allowed down to
    ``min_overlap`` of the desired frames). The best (rate, lag) is refined by parabolic
-   interpolation in lag and rate.
+   interpolation in lag and rate. The rate grid must get finer as the trial gets longer (its
+   step is ``0.02 s / duration``), so searching it over the whole trial costs O(N^2 log N):
+   for trials longer than ``2 * COARSE_SPAN_S`` the grid search runs on a window of
+   ``COARSE_SPAN_S`` about the desired trial's middle (which every overlap of at least half the
+   trial contains, so ``min_overlap >= 0.5`` is required), then the window is doubled until it
+   covers the trial, each time searching only a few rates and offsets around the previous
+   estimate at the resolution the longer window allows (:func:`_grow`): O(N) in all.
 2. *Fine*: Nelder-Mead over (offset, rate) of the correlation at the desired samples, the
    achieved signals evaluated at ``tau`` by a cubic spline; the compared frames are fixed
    (those well inside the achieved record) so the objective is smooth.
@@ -47,9 +53,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import fft as sp_fft
 from scipy import optimize
 from scipy.interpolate import CubicSpline
-from scipy.signal import fftconvolve
 
 from humrep_lab.geometry import make_pose, rot_z
 from humrep_lab.verify.signals import VerificationError, interp_rows
@@ -57,6 +63,7 @@ from humrep_lab.verify.signals import VerificationError, interp_rows
 Array = NDArray[np.float64]
 
 COARSE_DT_MAX = 0.02   # s, coarse grid spacing at most (50 Hz)
+COARSE_SPAN_S = 10.0   # s, window of the full rate-grid search on long trials
 MIN_VARIANCE = 1e-24
 
 
@@ -132,30 +139,55 @@ def _group_scales(d: Array, groups: Sequence[Sequence[int]]) -> Array:
     return scale
 
 
+class _Record:
+    """A long signal ``a`` (Na, C) prepared once for correlating many short signals against it
+    at every lag: its running sums (for the per-lag means and variances) and its spectrum."""
+
+    def __init__(self, a: Array, max_short: int) -> None:
+        self.a = a
+        self.na = len(a)
+        self.nfft = sp_fft.next_fast_len(max_short + self.na - 1, real=True)
+        self.spec = sp_fft.rfft(a, self.nfft, axis=0)
+        self.c1 = _running(a)
+        self.c2 = _running(a * a)
+
+    def xcorr(self, d: Array, min_count: int) -> tuple[Array, Array]:
+        """Normalised (Pearson, channels stacked) correlation of d (Nd, C), Nd <= max_short,
+        with the record at every integer lag l = -(Nd-1)..Na-1 (d_j paired with a_{j+l});
+        returns (lags, rho), rho = -inf where the overlap is shorter than ``min_count``."""
+        nd, na = len(d), self.na
+        lags = np.arange(-(nd - 1), na)
+        # overlap of lag l: d_j with j in [j0, j1), a_i with i = j + l in [j0 + l, j1 + l)
+        j0 = np.maximum(0, -lags)
+        j1 = np.minimum(nd, na - lags)
+        n = (j1 - j0).astype(float)
+        cd1, cd2 = _running(d), _running(d * d)
+        sd, sdd = cd1[j1] - cd1[j0], cd2[j1] - cd2[j0]
+        sa, saa = self.c1[j1 + lags] - self.c1[j0 + lags], self.c2[j1 + lags] - self.c2[j0 + lags]
+        # cross sums sum_c sum_j d_jc a_(j+l)c at all lags: one FFT correlation, the channels
+        # summed in the frequency domain (one inverse transform)
+        spec = (self.spec * sp_fft.rfft(d[::-1], self.nfft, axis=0)).sum(1)
+        sad = sp_fft.irfft(spec, self.nfft)[: nd + na - 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nn = np.maximum(n, 1.0)[:, None]
+            cov = sad - (sa * sd / nn).sum(1)
+            vd = (sdd - sd * sd / nn).sum(1)
+            va = (saa - sa * sa / nn).sum(1)
+            rho = cov / np.sqrt(np.maximum(vd * va, MIN_VARIANCE))
+        rho = np.where((n >= min_count - 0.5) & (vd > 1e-12) & (va > 1e-12), rho, -np.inf)
+        return lags, rho
+
+
+def _running(x: Array) -> Array:
+    """Running sums with a leading zero row: rows lo..hi-1 of ``x`` sum to ``c[hi] - c[lo]``."""
+    c = np.zeros((len(x) + 1, x.shape[1]))
+    np.cumsum(x, axis=0, out=c[1:])
+    return c
+
+
 def _xcorr_all_lags(d: Array, a: Array, min_count: int) -> tuple[Array, Array]:
-    """Normalised (Pearson, channels stacked) correlation of d (Nd, C) with a (Na, C) at every
-    integer lag l = -(Nd-1)..Na-1 (d_j paired with a_{j+l}); returns (lags, rho), rho = -inf where
-    the overlap is shorter than ``min_count``."""
-    nd, na = len(d), len(a)
-    od, oa = np.ones((nd, 1)), np.ones((na, 1))
-
-    def xc(x: Array, y: Array) -> Array:   # sum_j y_j x_{j+l}, all lags, per channel
-        return fftconvolve(x, y[::-1], mode="full", axes=0)
-
-    n = xc(oa, od)[:, 0]
-    sad = xc(a, d)
-    sa = xc(a, od)
-    saa = xc(a * a, od)
-    sd = xc(oa, d)
-    sdd = xc(oa, d * d)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        nn = np.maximum(n, 1.0)[:, None]
-        cov = (sad - sa * sd / nn).sum(1)
-        vd = (sdd - sd * sd / nn).sum(1)
-        va = (saa - sa * sa / nn).sum(1)
-        rho = cov / np.sqrt(np.maximum(vd * va, MIN_VARIANCE))
-    rho = np.where((n >= min_count - 0.5) & (vd > 1e-12) & (va > 1e-12), rho, -np.inf)
-    return np.arange(-(nd - 1), na), rho
+    """:meth:`_Record.xcorr` of d (Nd, C) against a (Na, C), for one pair."""
+    return _Record(a, len(d)).xcorr(d, min_count)
 
 
 def _parabola(ym: float, y0: float, yp: float) -> float:
@@ -171,6 +203,105 @@ def _pearson(d: Array, a: Array) -> float:
     ac = a - a.mean(0)
     den = np.sqrt(np.sum(dc * dc) * np.sum(ac * ac))
     return float(np.sum(dc * ac) / den) if den > 0 else -1.0
+
+
+def _grid_search(grid_d: Array, dc: Array, t_a: Array, a: Array, rates: Array, dt_c: float,
+                 min_count: int) -> tuple[Array, Array]:
+    """For every rate: the best correlation over all integer lags of the coarse grid (FFT) and
+    its offset (parabolic in lag). Returns (best_rho, best_off) per rate."""
+    dur_a = float(t_a[-1] - t_a[0])
+    best_rho = np.full(len(rates), -np.inf)
+    best_off = np.zeros(len(rates))
+    for i, r in enumerate(rates):
+        # achieved on a grid whose spacing is r * dt_c on its clock = dt_c on the desired clock
+        grid_a = t_a[0] + np.arange(int(np.floor(dur_a / (r * dt_c))) + 1) * (r * dt_c)
+        if len(grid_a) < 3:
+            continue
+        ac = interp_rows(t_a, a, grid_a)
+        lags, rho = _xcorr_all_lags(dc, ac, min_count)
+        j = int(np.argmax(rho))
+        if not np.isfinite(rho[j]):
+            continue
+        frac = 0.0
+        if 0 < j < len(rho) - 1:
+            frac = _parabola(rho[j - 1], rho[j], rho[j + 1])
+        best_rho[i] = rho[j]
+        best_off[i] = t_a[0] + (lags[j] + frac) * r * dt_c - r * grid_d[0]
+    return best_rho, best_off
+
+
+def _window_search(t_d: Array, d: Array, t0: float, span: float, t_a: Array, a: Array,
+                   rates: Array, dt_c: float, min_overlap: float) -> tuple[Array, Array]:
+    """:func:`_grid_search` for a desired window ``[t0, t0 + span]`` s much shorter than the
+    achieved record: the record is put on its grid (spacing ``dt_c`` on its clock) and prepared
+    once, and for each rate the window is resampled instead (spacing ``dt_c / r``)."""
+    grid_a = t_a[0] + np.arange(int(np.floor((t_a[-1] - t_a[0]) / dt_c)) + 1) * dt_c
+    n_max = int(np.floor(span * float(rates.max()) / dt_c)) + 1
+    record = _Record(interp_rows(t_a, a, grid_a), n_max)
+    best_rho = np.full(len(rates), -np.inf)
+    best_off = np.zeros(len(rates))
+    for i, r in enumerate(rates):
+        tw = t0 + np.arange(int(np.floor(span * r / dt_c)) + 1) * (dt_c / r)
+        lags, rho = record.xcorr(interp_rows(t_d, d, tw),
+                                 max(3, int(np.ceil(min_overlap * len(tw)))))
+        j = int(np.argmax(rho))
+        if not np.isfinite(rho[j]):
+            continue
+        frac = _parabola(rho[j - 1], rho[j], rho[j + 1]) if 0 < j < len(rho) - 1 else 0.0
+        best_rho[i] = rho[j]
+        # d(t0 + k dt_c / r) pairs with a(grid_a[k + lag]): tau = grid_a[0] + lag dt_c + r (t - t0)
+        best_off[i] = grid_a[0] + (lags[j] + frac) * dt_c - r * t0
+    return best_rho, best_off
+
+
+def _refine_rate(rates: Array, best_rho: Array, best_off: Array, step: float, mid: float
+                 ) -> tuple[float, float] | None:
+    """(offset, rate) at the best rate, parabolic in rate about the window middle ``mid``."""
+    i = int(np.argmax(best_rho))
+    if not np.isfinite(best_rho[i]):
+        return None
+    rate0, off0 = float(rates[i]), float(best_off[i])
+    if 0 < i < len(rates) - 1 and np.all(np.isfinite(best_rho[i - 1:i + 2])):
+        frac = _parabola(best_rho[i - 1], best_rho[i], best_rho[i + 1])
+        rate0 += frac * step
+        off0 -= frac * step * mid      # keep the window's middle where it was
+    return off0, rate0
+
+
+def _grow(grid_d: Array, dc: Array, t_a: Array, a: Array, off: float, rate: float,
+          span: float, step: float, dt_c: float, min_overlap: float) -> tuple[float, float, float]:
+    """Refine (offset, rate) from a window of ``span`` s about the desired middle to the whole
+    trial, doubling the window: each doubling searches 9 rates (the previous uncertainty
+    ``+- 2 step`` at the new resolution ``dt_c / span``) x 9 middle offsets (``+- 2 dt_c``),
+    then interpolates the best parabolically. Returns (offset, rate, final rate step)."""
+    mid = 0.5 * (grid_d[0] + grid_d[-1])
+    total = float(grid_d[-1] - grid_d[0])
+    n_side = 4
+    while span < total:
+        span = min(2.0 * span, total)
+        sel = np.abs(grid_d - mid) <= 0.5 * span + 1e-9
+        tw, dw = grid_d[sel] - mid, dc[sel]
+        need = max(3, int(np.ceil(min_overlap * len(tw))))
+        new_step = min(step, dt_c / span)
+        r_grid = rate + (2.0 * step / n_side) * np.arange(-n_side, n_side + 1)
+        m_grid = off + rate * mid + (2.0 * dt_c / n_side) * np.arange(-n_side, n_side + 1)
+        rho = np.full((len(r_grid), len(m_grid)), -np.inf)
+        for i, r in enumerate(r_grid):
+            for j, m in enumerate(m_grid):
+                tau = m + r * tw
+                inside = (tau >= t_a[0]) & (tau <= t_a[-1])
+                if inside.sum() >= need:
+                    rho[i, j] = _pearson(dw[inside], interp_rows(t_a, a, tau[inside]))
+        i, j = np.unravel_index(int(np.argmax(rho)), rho.shape)
+        if not np.isfinite(rho[i, j]):
+            break
+        r_best, m_best = float(r_grid[i]), float(m_grid[j])
+        if 0 < i < len(r_grid) - 1 and np.isfinite(rho[i - 1:i + 2, j]).all():
+            r_best += _parabola(*rho[i - 1:i + 2, j]) * (r_grid[1] - r_grid[0])
+        if 0 < j < len(m_grid) - 1 and np.isfinite(rho[i, j - 1:j + 2]).all():
+            m_best += _parabola(*rho[i, j - 1:j + 2]) * (m_grid[1] - m_grid[0])
+        rate, off, step = r_best, m_best - r_best * mid, new_step
+    return off, rate, step
 
 
 def align_time(t_d: ArrayLike, d: ArrayLike, t_a: ArrayLike, a: ArrayLike, *,
@@ -205,7 +336,6 @@ def align_time(t_d: ArrayLike, d: ArrayLike, t_a: ArrayLike, a: ArrayLike, *,
     a = a * scale
 
     dur_d = float(t_d[-1] - t_d[0])
-    dur_a = float(t_a[-1] - t_a[0])
     dt_d = float(np.median(np.diff(t_d)))
     dt_a = float(np.median(np.diff(t_a)))
     dt_c = min(COARSE_DT_MAX, max(dt_d, dt_a))
@@ -219,35 +349,27 @@ def align_time(t_d: ArrayLike, d: ArrayLike, t_a: ArrayLike, a: ArrayLike, *,
     else:
         step, rates = 0.0, np.array([1.0])
 
-    best_rho = np.full(len(rates), -np.inf)
-    best_off = np.zeros(len(rates))
-    for i, r in enumerate(rates):
-        # achieved on a grid whose spacing is r * dt_c on its clock = dt_c on the desired clock
-        grid_a = t_a[0] + np.arange(int(np.floor(dur_a / (r * dt_c))) + 1) * (r * dt_c)
-        if len(grid_a) < 3:
-            continue
-        ac = interp_rows(t_a, a, grid_a)
-        lags, rho = _xcorr_all_lags(dc, ac, min_count)
-        j = int(np.argmax(rho))
-        if not np.isfinite(rho[j]):
-            continue
-        frac = 0.0
-        if 0 < j < len(rho) - 1:
-            frac = _parabola(rho[j - 1], rho[j], rho[j + 1])
-        best_rho[i] = rho[j]
-        best_off[i] = t_a[0] + (lags[j] + frac) * r * dt_c - r * grid_d[0]
-    i = int(np.argmax(best_rho))
-    if not np.isfinite(best_rho[i]):
+    windowed = len(rates) > 1 and min_overlap >= 0.5 and dur_d > 2.0 * COARSE_SPAN_S
+    if windowed:        # long trial: the grid search on a window, then grow it (linear time)
+        mid = 0.5 * (t_d[0] + t_d[-1])
+        span = COARSE_SPAN_S
+        step = min(0.005, 0.02 / span)
+        k = int(np.ceil(max_rate_error / step))
+        rates = 1.0 + step * np.arange(-k, k + 1)
+        best_rho, best_off = _window_search(t_d, d, mid - 0.5 * span, span, t_a, a, rates,
+                                            dt_c, min_overlap)
+    else:
+        best_rho, best_off = _grid_search(grid_d, dc, t_a, a, rates, dt_c, min_count)
+        mid = 0.5 * (t_d[0] + t_d[-1])
+    found = _refine_rate(rates, best_rho, best_off, step, mid)
+    if found is None:
         raise VerificationError(
             "no temporal alignment found: the achieved record overlaps less than "
             f"{min_overlap:.0%} of the desired trial at every offset, or a signal is constant")
-    rate0, off0 = float(rates[i]), float(best_off[i])
-    if 0 < i < len(rates) - 1 and np.all(np.isfinite(best_rho[i - 1:i + 2])):
-        frac = _parabola(best_rho[i - 1], best_rho[i], best_rho[i + 1])
-        rate0 += frac * step
-        # keep the trial's middle where it was when the rate moves
-        mid = 0.5 * (t_d[0] + t_d[-1])
-        off0 -= frac * step * mid
+    off0, rate0 = found
+    if windowed:
+        off0, rate0, step = _grow(grid_d, dc, t_a, a, off0, rate0, span, step, dt_c,
+                                  min_overlap)
 
     # -- fine: Nelder-Mead on (offset, rate) at the desired samples -------------------------
     spline = CubicSpline(t_a, a, axis=0)

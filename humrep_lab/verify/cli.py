@@ -20,22 +20,14 @@ if TYPE_CHECKING:
 
 
 def _read_mapping(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(T_R_MC, T_EE_H) from a ``<name>.mapping.json``."""
+    """(T_R_MC, T_EE_H) from a ``<name>.mapping.json`` or a mapping folder holding one."""
     import numpy as np
 
-    try:
-        data = json.loads(path.read_text())
-        T_R_MC = np.array(data["placement"]["T_R_MC"], dtype=float)
-        T_EE_H = np.array(data["T_EE_H"], dtype=float)
-    except FileNotFoundError:
-        raise InputFormatError("no such file", path=path) from None
-    except (ValueError, KeyError, TypeError) as exc:
-        raise InputFormatError(f"not a mapping report ({exc.__class__.__name__}: {exc})",
-                               path=path, expected="a <name>.mapping.json with placement.T_R_MC "
-                               "and T_EE_H") from None
-    if T_R_MC.shape != (4, 4) or T_EE_H.shape != (4, 4):
-        raise InputFormatError("T_R_MC or T_EE_H is not 4x4", path=path)
-    return T_R_MC, T_EE_H
+    from humrep_lab.mapping.report import read_report
+
+    data = read_report(path)
+    return (np.array(data["placement"]["T_R_MC"], dtype=float),
+            np.array(data["T_EE_H"], dtype=float))
 
 
 def _joint_table(path: Path):
@@ -102,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
     """Handler of ``humrep verify``; returns the exit code (0 all goals met, 1 a goal failed)."""
     import dataclasses
 
+    from humrep_lab.fileio import output_folder
     from humrep_lab.motion.activities import Activity, activity_of, parse_activity
     from humrep_lab.motion.io import read_trajectory
     from humrep_lab.verify.metrics import GOAL_OF
@@ -120,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
     achieved_path = Path(args.achieved)
     achieved = load_achieved(achieved_path, Path(args.mapping) if args.mapping else None,
                              Path(args.toolframe) if args.toolframe else None)
+    output_folder(args.out)
     result = verify(desired, achieved, settings=settings)
     result = dataclasses.replace(result, desired=str(desired_path), achieved=str(achieved_path))
     doc = write_verification(result, args.out)
@@ -194,16 +188,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a `humrep simulate` Parquet (t, q1..q6; needs --mapping) or measured "
                         "humerus poses (any trajectory file)")
     p.add_argument("--mapping", default=None, metavar="MAPPING.json",
-                   help="the mapping report (placement T_R_MC, tool frame T_EE_H)")
+                   help="the mapping report (placement T_R_MC, tool frame T_EE_H), or the "
+                        "mapping folder holding it")
     p.add_argument("--toolframe", default=None, metavar="TF.csv",
                    help="tool frame overriding the mapping's T_EE_H (first row)")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder (verification.json, signals.parquet, kinetics.*)")
     p.add_argument("--no-kinetics", action="store_true",
                    help="skip the interface loads (kinetics.parquet / kinetics.json)")
     p.add_argument("--json", action="store_true", help="print one JSON line")
     p.add_argument("--cutoff", type=number(float, minimum=0, what="a cut-off >= 0 Hz"),
-                   default=8.0, help="Butterworth cut-off of the achieved, Hz (0: no filter)")
-    p.add_argument("--order", type=number(int, minimum=1, what="an order >= 1"), default=4)
+                   default=8.0, help="Butterworth cut-off of the achieved in Hz, 0: no filter "
+                                     "(default: 8)")
+    p.add_argument("--order", type=number(int, minimum=1, what="an order >= 1"), default=4,
+                   help="Butterworth filter order (default: 4)")
     p.add_argument("--fixed-rate", action="store_true",
                    help="offset only, no clock-drift fit either (rate 1, as the reference); "
                         "by default a drift within +-0.05 %% is fitted and any larger rate is "
@@ -230,5 +228,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "time = S + desired time, no offset or rate fitted (the fitted rate is "
                         "still reported as tempo error)")
     p.add_argument("--pass-metric", default="magnitude_of_difference",
-                   choices=("magnitude_of_difference", "difference_of_magnitudes", "all"))
+                   choices=("magnitude_of_difference", "difference_of_magnitudes", "all"),
+                   help="which nMAE must meet the goals (default: magnitude_of_difference)")
     p.set_defaults(func=run)

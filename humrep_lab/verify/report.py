@@ -139,6 +139,9 @@ def _read_json(path: Path) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise InputFormatError(f"cannot read: {exc.strerror or exc}", path=path) from None
+    except UnicodeDecodeError as exc:
+        raise InputFormatError(f"not UTF-8 text (byte {exc.start})", path=path,
+                               expected="a JSON object") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -10,9 +10,8 @@ folders found under ``DIR`` are skipped, so the command can be run again.
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
-
-from humrep_lab.errors import InputFormatError
 
 
 def trial_name(root: Path, directory: Path) -> str:
@@ -29,13 +28,12 @@ def trial_name(root: Path, directory: Path) -> str:
 def run_report(root: str | Path, out: str | Path | None = None) -> tuple[Path, int]:
     """Write every trial report and the library report; return the library ``index.html``
     and the number of trials."""
+    from humrep_lab.fileio import output_folder
     from humrep_lab.verify.report import find_verification_dirs, library_report, trial_report
 
     root = Path(root)
     out_dir = Path(out) if out is not None else root / "report"
-    if out_dir.exists() and not out_dir.is_dir():
-        raise InputFormatError("exists and is not a folder", path=out_dir, field="--out",
-                               expected="a folder for the report")
+    output_folder(out_dir)
     dirs = find_verification_dirs(root, exclude=[out_dir])
     names = [trial_name(root, d) for d in dirs]
     pages: dict[str, Path] = {}
@@ -46,6 +44,10 @@ def run_report(root: str | Path, out: str | Path | None = None) -> tuple[Path, i
 
 def _report(args: argparse.Namespace) -> int:
     index, n = run_report(args.dir, args.out)
+    if args.json:
+        print(json.dumps({"dir": str(args.dir), "out": str(index.parent), "index": str(index),
+                          "trials": n}))
+        return 0
     print(f"wrote report {index} ({n} trial report{'s' if n != 1 else ''} in "
           f"{index.parent / 'trials'})")
     return 0
@@ -60,4 +62,5 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a verification folder, or a folder with verification folders below")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="report folder (default: DIR_OF_VERIFICATIONS/report)")
+    p.add_argument("--json", action="store_true", help="print one JSON line (what was written)")
     p.set_defaults(func=_report)

@@ -190,6 +190,7 @@ SUBTYPE_KEY = "PROG_SUBTYPE"
 """``attributes`` key of the /PROG subtype (``Macro``, ``Cond``, ...); not an /ATTR field."""
 
 _MOTION_START = re.compile(r"[JLCAS]\s")
+_GLUED_MOTION = re.compile(r"[JLCAS](?:P|PR)\[")   # a motion type run into its target
 _CRLF = "\r\n"
 
 
@@ -667,6 +668,9 @@ class _Parser:
                       options=tuple(options))
 
     def instruction(self, text: str, n: int, mn_line: int) -> Instruction:
+        if _GLUED_MOTION.match(text):      # e.g. `JP[2] 1.000sec CNT100`: not TP, not a move
+            raise self.err(f"{text[:60]!r} is not a TP statement", n, "motion",
+                           f"a space after the motion type ({text[0]} P[n] ...)")
         if not (text.startswith("!") or text.startswith("//")):
             if _split_top(text, None) is None:
                 raise self.err(f"unbalanced brackets or quotes in {text[:60]!r}", n,

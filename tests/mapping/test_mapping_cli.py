@@ -92,7 +92,8 @@ def test_json_contract(files, smooth, capsys, tmp_path):
     assert 0 < line["max_vel_utilisation"] <= 1.0
     assert line["cost"] > 0 and line["seconds"] > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == [
-        "S01_reach_01.joints.parquet", "S01_reach_01.joints.txt", "S01_reach_01.mapping.json"]
+        "S01_reach_01.joints.parquet", "S01_reach_01.joints.txt", "S01_reach_01.manifest.json",
+        "S01_reach_01.mapping.json"]
 
 
 def test_joints_file_replays_the_trial(files, smooth, mapped_json):
@@ -125,7 +126,7 @@ def test_report_contents(files, mapped_json):
     assert report["min_slowdown"] == 1.0
     assert report["frames"] == 150 and report["duration_s"] == pytest.approx(1.49)
     assert report["outputs"] == ["S01_reach_01.joints.txt", "S01_reach_01.joints.parquet",
-                                 "S01_reach_01.mapping.json"]
+                                 "S01_reach_01.mapping.json", "S01_reach_01.manifest.json"]
     assert report["feasible_toolframes"] == [0]
     assert len(report["sweep"]) == 1 and report["sweep"][0]["feasible"] is True
     assert report["branch"]["index"] == 4 * report["branch"]["wrist"] \
@@ -165,9 +166,11 @@ def test_infeasible_exit_1_and_no_joints_written(files, capsys, tmp_path):
     line = strict_json(out.strip().splitlines()[-1])
     assert set(line) == CONTRACT and line["feasible"] is False
     assert line["max_vel_utilisation"] > 1.0
-    assert [p.name for p in tmp_path.iterdir()] == ["fast.mapping.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fast.manifest.json",
+                                                           "fast.mapping.json"]
     report = strict_json((tmp_path / "fast.mapping.json").read_text())
-    assert report["feasible"] is False and report["outputs"] == ["fast.mapping.json"]
+    assert report["feasible"] is False
+    assert report["outputs"] == ["fast.mapping.json", "fast.manifest.json"]
     assert any("speed" in x for x in report["reasons"])
     assert report["min_slowdown"] == pytest.approx(report["max_vel_utilisation"], abs=1e-4)
 

@@ -34,8 +34,8 @@ def elevation_deg(traj: Trajectory) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def jacks(realdata):
-    return read_amc_skeleton(realdata / "cmu-jumpingjacks" / "14_14.amc"), None
+def jacks(cmu_jj):
+    return read_amc_skeleton(cmu_jj / "14_14.amc"), None
 
 
 @pytest.fixture(scope="module")
@@ -119,8 +119,8 @@ def test_euler_convention_first_axis_first():
 
 
 @pytest.fixture(scope="module")
-def asf_text(realdata) -> str:
-    return (realdata / "cmu-jumpingjacks" / "14.asf").read_text()
+def asf_text(cmu_jj) -> str:
+    return (cmu_jj / "14.asf").read_text()
 
 
 def _zero_amc(skel, n=2, root=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)) -> str:
@@ -234,8 +234,8 @@ def _full_chain(asf: str, amc: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def amc_snippet(realdata) -> str:
-    text = (realdata / "cmu-jumpingjacks" / "14_14.amc").read_text()
+def amc_snippet(cmu_jj) -> str:
+    text = (cmu_jj / "14_14.amc").read_text()
     lines = text.splitlines()
     return "\n".join(lines[: 3 + 3 * 30])  # header + 3 frames
 

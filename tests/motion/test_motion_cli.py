@@ -162,9 +162,9 @@ def test_bad_input_exit_2_one_line(argv: list[str], match: str, trial: Path, tmp
     assert not (tmp_path / "o.csv").exists()
 
 
-def test_real_cmu_trial_info_and_convert(realdata: Path, tmp_path: Path,
+def test_real_cmu_trial_info_and_convert(cmu_jj: Path, tmp_path: Path,
                                          capsys: pytest.CaptureFixture[str]) -> None:
-    amc = realdata / "cmu-jumpingjacks" / "14_14.amc"
+    amc = cmu_jj / "14_14.amc"
     code, out, err = _run(capsys, "motion", "info", str(amc), "--json")
     assert code == 0, err
     info = json.loads(out)

@@ -12,6 +12,7 @@ import pytest
 from humrep_lab.cli import main
 from humrep_lab.errors import HumrepError
 from humrep_lab.geometry import log_so3, make_pose, rot_y
+from humrep_lab.manifest import write_manifest
 from humrep_lab.motion.formats.seed import write_joints, write_tool_frames
 from humrep_lab.program.motion_program import ProgramSettings, build_program, to_tp
 from humrep_lab.robot import fanuc_to_urdf, fk, m20ia, velocity_utilisation
@@ -156,7 +157,10 @@ def mapping_dir(tmp_path_factory):
     write_joints(d / "trial.joints.txt", q)
     (d / "trial.mapping.json").write_text(json.dumps({
         "file": "trial.csv", "T_EE_H": T_EE_H.tolist(), "humerus_length_m": 0.3,
-        "placement": {"T_R_MC": np.eye(4).tolist()}}))
+        "feasible": True, "placement": {"T_R_MC": np.eye(4).tolist()}}))
+    write_manifest(d, "trial", "map",
+                   ["trial.joints.parquet", "trial.joints.txt", "trial.mapping.json"],
+                   feasible=True, settings={})
     return d
 
 

@@ -79,11 +79,11 @@ def test_matches_reference_on_ties():
     np.testing.assert_array_equal(subsample_nonuniform(T2, L), reference(T2))
 
 
-def test_matches_reference_on_real_data(realdata):
+def test_matches_reference_on_real_data(cmu_jj):
     from humrep_lab.motion.io import read_trajectory
     from humrep_lab.motion.kinematics import resample
 
-    tr = resample(read_trajectory(realdata / "cmu-jumpingjacks" / "14_14.amc", side="right"),
+    tr = resample(read_trajectory(cmu_jj / "14_14.amc", side="right"),
                   200.0)
     T = tr.T_lab_humerus[tr.times - tr.times[0] <= 3.8 + 1e-9]
     np.testing.assert_array_equal(subsample_nonuniform(T, tr.humerus_length),

@@ -161,12 +161,12 @@ def test_verify_errors():
         VerifySettings(cutoff_hz=-1.0)
 
 
-def test_realdata_jumping_jacks_pose_nmae_under_one_percent(realdata, rng):
+def test_realdata_jumping_jacks_pose_nmae_under_one_percent(cmu_jj, rng):
     from humrep_lab.motion.activities import window
     from humrep_lab.motion.io import read_trajectory
     from humrep_lab.motion.kinematics import resample
 
-    raw = read_trajectory(realdata / "cmu-jumpingjacks" / "14_14.amc")
+    raw = read_trajectory(cmu_jj / "14_14.amc")
     d = resample(window(raw, 0.0, 3.0), 200.0)
     d = d.replace(times=d.times - d.times[0], activity="JJ")
     ta = np.arange(0.0, d.times[-1], 0.008)                      # 125 Hz

@@ -91,6 +91,43 @@ def _strip_prefix(labels: list[str]) -> tuple[str, ...]:
     return tuple(s if short.count(s) == 1 else lab for s, lab in zip(short, labels, strict=True))
 
 
+def _check_complete(p: Path) -> None:
+    """Refuse a C3D file shorter than its header says (a truncated copy): ezc3d reads what is
+    there and rewrites the frame count, so half a file would pass as a shorter trial.
+
+    From the 512-byte header (words of 16 bits; byte order from the processor type in the
+    parameter section: 84 Intel, 85 DEC little-endian, 86 MIPS big-endian): points and analog
+    channels per frame, first/last frame, scale (< 0: 4-byte floats, else 2-byte integers),
+    data start block; each frame holds 4 values per point and the analog samples."""
+    import struct
+
+    size = p.stat().st_size
+    with open(p, "rb") as f:
+        head = f.read(512)
+        if len(head) < 512:
+            raise InputFormatError(f"{size} bytes, shorter than a C3D header", path=p,
+                                   expected="a complete C3D file")
+        f.seek(max(0, (head[0] - 1) * 512))
+        par = f.read(4)
+    processor = par[3] if len(par) == 4 else 84
+    order = ">" if processor == 86 else "<"
+    points, analogs, first, last = struct.unpack(order + "4H", head[2:10])
+    scale = struct.unpack(order + "f", head[12:16])[0]
+    start_block = struct.unpack(order + "H", head[16:18])[0]
+    if processor == 85 or not last >= first >= 1 or last == 0xFFFF or start_block < 2:
+        return                  # DEC floats, or counts beyond the header's 16 bits: not checked
+    value_bytes = 4 if scale < 0 else 2
+    frame_bytes = (4 * points + analogs) * value_bytes
+    n_header = last - first + 1
+    if frame_bytes <= 0:
+        return
+    have = (size - (start_block - 1) * 512) // frame_bytes
+    if have < n_header:
+        raise InputFormatError(f"truncated: {max(have, 0)} of the {n_header} frames its header "
+                               f"announces ({size} bytes)", path=p,
+                               expected="a complete C3D file")
+
+
 def read_c3d_markers(path: str | Path) -> MarkerData:
     """Read the 3-D points of a C3D file with ezc3d, in metres, NaN where missing."""
     import ezc3d
@@ -98,6 +135,7 @@ def read_c3d_markers(path: str | Path) -> MarkerData:
     p = Path(path)
     if not p.is_file():
         raise InputFormatError("no such file", path=p)
+    _check_complete(p)
     try:
         c = ezc3d.c3d(str(p))
     except Exception as exc:  # ezc3d raises plain RuntimeError/IOError on corrupt files

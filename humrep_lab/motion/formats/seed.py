@@ -127,8 +127,17 @@ def write_smooth_frames(traj: Trajectory, path: str | Path, *,
 
 # -- joints -----------------------------------------------------------------------------
 def read_joints(path: str | Path) -> Array:
-    """Joint trajectory (N, 6) in rad (URDF convention) from a ``.joints.txt`` CSV."""
-    vals, _ = _csv_rows(Path(path), 6, JOINT_FIELDS, "6 joint angles in rad")
+    """Joint trajectory (N, 6) in rad (URDF convention) from a ``.joints.txt`` CSV.
+
+    The last row must end with a line break (as every row we write does): a file cut in the
+    middle of a number still parses, and its joints would become a program."""
+    path = Path(path)
+    vals, rows = _csv_rows(path, 6, JOINT_FIELDS, "6 joint angles in rad")
+    text = read_text(path)
+    if not text.endswith(("\n", "\r")):
+        raise InputFormatError("the last line has no line end: the file is truncated (cut in "
+                               "the middle of a row?)", path=path, line=rows[-1],
+                               expected="complete rows, each ending with a line break")
     return vals
 
 
