@@ -222,22 +222,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--captures", metavar="FILE", help="a recorded calibration capture")
     src.add_argument("--sim", action="store_true",
                      help="plan, capture in the constructed simulated lab, identify")
-    f.add_argument("--out", required=True, metavar="DIR")
+    f.add_argument("--out", required=True, metavar="DIR", help="output folder")
     f.add_argument("--json", action="store_true", help="print one JSON line")
     f.add_argument("--joint-offsets", metavar="J,J,...", default=None,
                    help="also identify these joints' zero offsets (2..5) where the data can")
-    f.add_argument("--noise-mm", type=float, default=0.1, help="--sim: marker noise, mm")
-    f.add_argument("--seed", type=int, default=0, help="--sim: random seed")
-    f.add_argument("--stations", type=int, default=16, help="--sim: plan stations")
+    f.add_argument("--noise-mm", type=float, default=0.1,
+                   help="--sim: marker noise in mm (default: 0.1)")
+    f.add_argument("--seed", type=int, default=0, help="--sim: random seed (default: 0)")
+    f.add_argument("--stations", type=int, default=16, help="--sim: plan stations (default: 16)")
     f.add_argument("--frames-per-station", type=int, default=50,
-                   help="--sim: tracker frames per station")
+                   help="--sim: tracker frames per station (default: 50)")
     f.set_defaults(func=_frames)
     h = csub.add_parser("humerus", help="digitized humerus → GH centre, humerus and tool frame")
     src = h.add_mutually_exclusive_group(required=True)
     src.add_argument("--points", metavar="FILE", help="digitized points (CSV)")
     src.add_argument("--live", action="store_true", help="guided live digitizing")
     src.add_argument("--sim", action="store_true", help="a constructed bone")
-    h.add_argument("--out", required=True, metavar="DIR")
+    h.add_argument("--out", required=True, metavar="DIR", help="output folder")
     h.add_argument("--frames", metavar="FRAMES.json",
                    help="the frames calibration (T_EE_HS and its covariance)")
     h.add_argument("--mapping", metavar="MAPPING.json",
@@ -246,7 +247,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --mapping: re-map warm-started and report what changed")
     h.add_argument("--trial", metavar="TRIAL", help="with --remap: the trial (default: the "
                                                     "mapping's)")
-    h.add_argument("--side", choices=("right", "left"), default="right")
-    h.add_argument("--seed", type=int, default=0, help="--sim: random seed")
+    h.add_argument("--side", choices=("right", "left"), default="right",
+                   help="which humerus (default: right)")
+    h.add_argument("--seed", type=int, default=0, help="--sim: random seed (default: 0)")
     h.add_argument("--json", action="store_true", help="print one JSON line")
     h.set_defaults(func=_humerus)

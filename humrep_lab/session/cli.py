@@ -108,8 +108,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sessions", default="sessions", metavar="DIR",
                    help="where new session folders go (default: sessions)")
     p.add_argument("--name", default=None, help="session name (default: the protocol's)")
-    p.add_argument("--operator", default="", help="operator name, recorded in session.toml")
-    p.add_argument("--specimen", default="", help="specimen id, recorded in session.toml")
+    p.add_argument("--operator", default="",
+                   help="operator name, recorded in session.toml (default: none)")
+    p.add_argument("--specimen", default="",
+                   help="specimen id, recorded in session.toml (default: none)")
     lab = p.add_mutually_exclusive_group()
     lab.add_argument("--sim", action="store_true", help="against the simulated lab")
     lab.add_argument("--host", default=None, help="against the real controller at HOST")
@@ -123,13 +125,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     pc = sub.add_parser("protocol", help="protocol files")
     psub = pc.add_subparsers(dest="protocol_command", metavar="SUBCOMMAND", required=True)
     c = psub.add_parser("check", help="parse a protocol and list its steps (a dry run)")
-    c.add_argument("protocol", metavar="PROTOCOL.toml")
+    c.add_argument("protocol", metavar="PROTOCOL.toml", help="the protocol file")
     c.add_argument("--json", action="store_true", help="print one JSON line")
     c.set_defaults(func=_check)
 
     ps = sub.add_parser("session", help="session folders")
     ssub = ps.add_subparsers(dest="session_command", metavar="SUBCOMMAND", required=True)
     st = ssub.add_parser("status", help="each step's status and the next step")
-    st.add_argument("session", metavar="SESSION_DIR")
+    st.add_argument("session", metavar="SESSION_DIR", help="the session folder")
     st.add_argument("--json", action="store_true", help="print one JSON line")
     st.set_defaults(func=_status)

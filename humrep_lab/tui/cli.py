@@ -44,8 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="resume this session at its first unfinished step")
     p.add_argument("--sessions", default="sessions", metavar="DIR",
                    help="where new session folders go (default: sessions)")
-    p.add_argument("--operator", default="", help="operator name, recorded in session.toml")
-    p.add_argument("--specimen", default="", help="specimen id, recorded in session.toml")
+    p.add_argument("--operator", default="",
+                   help="operator name, recorded in session.toml (default: none)")
+    p.add_argument("--specimen", default="",
+                   help="specimen id, recorded in session.toml (default: none)")
     lab = p.add_mutually_exclusive_group()
     lab.add_argument("--sim", action="store_true", help="against the simulated lab")
     lab.add_argument("--host", default=None, help="against the real controller at HOST")
