@@ -89,12 +89,12 @@ def _map(args: argparse.Namespace) -> int:
     path = Path(args.trial)
     traj = read_trajectory(path, side=args.side)
     check_trial(traj, path)
+    T_EE_H, labels = _toolframes(args, traj.humerus_length_or_default)
+    warm = read_warm_start(args.warm_start) if args.warm_start else None
     if traj.humerus_length is None:
         print(f"warning: {path}: no humerus length in the trial; assuming "
               f"{traj.humerus_length_or_default:g} m (virtual tool frames, the program's distal "
               "point), recorded as humerus_length_assumed_m", file=sys.stderr)
-    T_EE_H, labels = _toolframes(args, traj.humerus_length_or_default)
-    warm = read_warm_start(args.warm_start) if args.warm_start else None
     # every input is read: retire the unit this run replaces, so that a failure from here on
     # leaves nothing a later stage could take for this run's result
     output_folder(args.out)
