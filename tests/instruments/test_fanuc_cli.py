@@ -122,7 +122,11 @@ def test_a_mapped_program_runs_on_the_simulator_and_verifies(capsys, env, tmp_pa
         mapping / "trial.joints.parquet", index=False)
     (mapping / "trial.mapping.json").write_text(json.dumps({
         "file": "trial.csv", "T_EE_H": T_EE_H.tolist(), "humerus_length_m": 0.3,
-        "placement": {"T_R_MC": T_R_MC.tolist()}}))
+        "feasible": True, "placement": {"T_R_MC": T_R_MC.tolist()}}))
+    from humrep_lab.manifest import write_manifest  # the map run's unit, as humrep map writes
+
+    write_manifest(mapping, "trial", "map", ["trial.joints.parquet", "trial.mapping.json"],
+                   feasible=True, settings={})
     trial = tmp_path / "trial.csv"
     write_trajectory(Trajectory(times=t, T_lab_humerus=fk(m20ia(), q, T_EE_H),
                                 activity="GENERIC"), trial)

@@ -88,8 +88,12 @@ def test_cli_refine_on_a_plant_and_from_a_run(setup, tmp_path, capsys):
     pd.DataFrame({"t": t, **{f"q{k + 1}": q[:, k] for k in range(6)}}).to_parquet(
         tmp_path / "trial.joints.parquet", index=False)
     (tmp_path / "trial.mapping.json").write_text(json.dumps({
-        "T_EE_H": T_EE_H.tolist(), "humerus_length_m": L,
+        "T_EE_H": T_EE_H.tolist(), "humerus_length_m": L, "feasible": True,
         "placement": {"T_R_MC": np.eye(4).tolist()}}))
+    from humrep_lab.manifest import write_manifest  # the map run's unit, as humrep map writes
+
+    write_manifest(tmp_path, "trial", "map", ["trial.joints.parquet", "trial.mapping.json"],
+                   feasible=True, settings={})
     assert main(["program", str(tmp_path), "--out", str(tmp_path / "prog"),
                  "--name", "REFINE_TEST"]) == 0
     capsys.readouterr()
