@@ -7,7 +7,8 @@ Target: verification + kinetics under 0.5 s per trial (kinetics is timed by its 
 
 Long trials (``verify/long_<s>s``): a synthetic non-periodic humerus motion (smoothed Gaussian
 noise, seeded; 200 Hz) of 30 s, 2 min and 10 min against a copy at 125 Hz, 20 ms late and 1 %
-slow, verified in the lab frame: the cost must grow linearly with the duration (it was
+slow, verified in the lab frame with the free rate fit (``estimate_rate``, which also recovers
+the offset and rate): the cost must grow linearly with the duration (it was
 quadratic: 30 s took 16 s and 120 s 202 s before the windowed alignment).
 """
 
@@ -70,9 +71,9 @@ def main() -> None:
     long_only = "--long" in sys.argv
     for duration in (30.0, 120.0, 600.0):
         d, ach = long_trial(duration)
-        sec, r = best_time(lambda d=d, ach=ach: verify(d, ach,
-                                                       settings=VerifySettings(frame_fit="none")),
-                           repeat=1)
+        # the free rate fit (estimate_rate): the full search, and offset and rate to recover
+        free = VerifySettings(frame_fit="none", estimate_rate=True)
+        sec, r = best_time(lambda d=d, ach=ach, s=free: verify(d, ach, settings=s), repeat=1)
         emit(f"verify/long_{duration:g}s", len(d), sec, achieved_frames=len(ach),
              seconds_per_trial_second=round(sec / duration, 4),
              offset_err_ms=round((r.alignment.offset_s - 0.020) * 1e3, 4),
