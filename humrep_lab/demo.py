@@ -146,7 +146,8 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
                               "programmed_duration_s": round(float(
                                   best.program.durations_s.sum()), 6),
                               "waypoint_choice": choice, "refined_iteration": best.index})
-    write_context(vdir, joints=(run.times, run.q), mapping=out_dir / report["outputs"][-1],
+    write_context(vdir, joints=(run.times, run.q), mapping=out_dir / next(
+        n for n in report["outputs"] if n.endswith(".mapping.json")),
                   program=program_json)
     report_dir = trial_report(vdir, out_dir / "report")
     loads_ok = {name: abs(kdoc["errors"][name]["error_at_peak_percent"]) <= LOAD_GOAL_PERCENT

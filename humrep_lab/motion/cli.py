@@ -265,7 +265,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "across them; the frames are recorded in the provenance)")
     c.add_argument("--slow-down", type=_factor, default=1.0, metavar="F",
                    help="stretch time by F before smoothing (speeds x 1/F, accelerations and "
-                        "inertial loads x 1/F^2)")
+                        "inertial loads x 1/F^2; default: 1, recorded speed)")
     c.add_argument("--smooth", action="store_true", help="Gaussian smoothing (15/10/7)")
     c.add_argument("--remove-progression", action="store_true",
                    help="subtract the body's mean horizontal velocity (overground running: "

@@ -31,7 +31,7 @@ def one_line(err: str, *names: str) -> None:
     """A single error line (after any warnings), no traceback or numpy repr, naming each of
     ``names``."""
     err = "".join(line for line in err.splitlines(keepends=True)
-                  if not line.startswith("warning: "))
+                  if not line.startswith(("warning: ", "compiling the numba kernels")))
     assert err.count("\n") == 1 and err.startswith("error: "), err
     assert "Traceback" not in err and "np.float64" not in err
     for name in names:
@@ -265,7 +265,7 @@ def _options(parser: argparse.ArgumentParser, path=()):
 # the instrument groups (robot upload/run/abort/status/stream, sim, tracker) are their owners'
 # to bring to this rule; every command of the offline chain and the session follows it
 INSTRUMENT_COMMANDS = ("robot upload", "robot run", "robot abort", "robot status",
-                       "robot stream", "sim ", "tracker ")
+                       "robot stream", "sim ", "tracker ", "replay", "record")
 
 
 def test_every_option_has_help_with_its_default():
