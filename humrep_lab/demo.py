@@ -146,7 +146,8 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
                               "programmed_duration_s": round(float(
                                   best.program.durations_s.sum()), 6),
                               "waypoint_choice": choice, "refined_iteration": best.index})
-    write_context(vdir, joints=(run.times, run.q), mapping=out_dir / report["outputs"][-1],
+    write_context(vdir, joints=(run.times, run.q), mapping=out_dir / next(
+        n for n in report["outputs"] if n.endswith(".mapping.json")),
                   program=program_json)
     report_dir = trial_report(vdir, out_dir / "report")
     loads_ok = {name: abs(kdoc["errors"][name]["error_at_peak_percent"]) <= LOAD_GOAL_PERCENT
@@ -215,10 +216,11 @@ def _demo(args: argparse.Namespace) -> int:
     if args.toolframes <= 0 or args.toolframes % 3:
         raise InputFormatError(f"{args.toolframes}", field="--toolframes",
                                expected="a positive multiple of 3 (3 clamp positions)")
+    from humrep_lab.fileio import output_folder
     from humrep_lab.kernels import notify_if_compiling
 
     notify_if_compiling()
-    summary = run_demo(Path(args.out), args.toolframes)
+    summary = run_demo(output_folder(args.out), args.toolframes)
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -289,5 +291,5 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="output folder of --offline (default: out/demo)")
     p.add_argument("--toolframes", type=int, default=36, metavar="N",
                    help="virtual tool frames for --offline, a multiple of 3 (default: 36)")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print one JSON line (the summary)")
     p.set_defaults(func=_demo)

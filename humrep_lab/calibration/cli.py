@@ -189,16 +189,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--captures", metavar="FILE", help="a recorded calibration capture")
     src.add_argument("--sim", action="store_true",
                      help="plan, capture in the constructed simulated lab, identify")
-    f.add_argument("--out", required=True, metavar="DIR")
+    f.add_argument("--out", required=True, metavar="DIR", help="output folder")
     f.add_argument("--json", action="store_true", help="print one JSON line")
     f.add_argument("--joint-offsets", metavar="J,J,...", default=None,
                    help="also identify these joints' zero offsets (2..5) where the data can")
     f.add_argument("--noise-mm", type=float, default=0.1,
-                   help="--sim: the simulated tracker's marker noise, mm 3D RMS")
-    f.add_argument("--seed", type=int, default=0, help="--sim: random seed")
-    f.add_argument("--stations", type=int, default=16, help="--sim: plan stations")
+                   help="--sim: the simulated tracker's marker noise, mm 3D RMS (default: 0.1)")
+    f.add_argument("--seed", type=int, default=0, help="--sim: random seed (default: 0)")
+    f.add_argument("--stations", type=int, default=16, help="--sim: plan stations (default: 16)")
     f.add_argument("--dwell-s", type=float, default=1.0,
-                   help="--sim: rest at each station, s (the tracker captures at 100 Hz)")
+                   help="--sim: rest at each station, s (default: 1.0; the tracker captures at "
+                        "100 Hz)")
     f.set_defaults(func=_frames)
     h = csub.add_parser("humerus", help="digitized humerus → GH centre, humerus and tool frame")
     src = h.add_mutually_exclusive_group(required=True)
@@ -206,8 +207,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--live", action="store_true", help="guided live digitizing")
     h.add_argument("--sim", action="store_true",
                    help="with --live: on the simulated lab (the simulated operator digitizes "
-                        "a true humerus on the flange)")
-    h.add_argument("--out", required=True, metavar="DIR")
+                        "a true humerus on the flange; default: off)")
+    h.add_argument("--out", required=True, metavar="DIR", help="output folder")
     h.add_argument("--frames", metavar="FRAMES.json",
                    help="the frames calibration (T_EE_HS and its covariance)")
     h.add_argument("--mapping", metavar="MAPPING.json",
@@ -216,7 +217,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="with --mapping: re-map warm-started and report what changed")
     h.add_argument("--trial", metavar="TRIAL", help="with --remap: the trial (default: the "
                                                     "mapping's)")
-    h.add_argument("--side", choices=("right", "left"), default="right")
-    h.add_argument("--seed", type=int, default=0, help="--sim: random seed")
+    h.add_argument("--side", choices=("right", "left"), default="right",
+                   help="which humerus (default: right)")
+    h.add_argument("--seed", type=int, default=0, help="--sim: random seed (default: 0)")
     h.add_argument("--json", action="store_true", help="print one JSON line")
     h.set_defaults(func=_humerus)
