@@ -107,6 +107,7 @@ def _map(args: argparse.Namespace) -> int:
     check_trial(traj, path)
     T_EE_H, labels = _toolframes(args, traj.humerus_length_or_default)
     warm = read_warm_start(args.warm_start) if args.warm_start else None
+    settings, specimen = _cell_settings(args, traj)     # the cell and visibility inputs too
     if traj.humerus_length is None:
         print(f"warning: {path}: no humerus length in the trial; assuming "
               f"{traj.humerus_length_or_default:g} m (virtual tool frames, the program's distal "
@@ -116,7 +117,6 @@ def _map(args: argparse.Namespace) -> int:
     output_folder(args.out)
     invalidate(args.out, trial_name(path), unit_files(trial_name(path)))
     notify_if_compiling()
-    settings, specimen = _cell_settings(args, traj)
     kwargs = {"warm_start": warm, "progress": _progress("mapping"), "settings": settings,
               "specimen": specimen}
     slow = None

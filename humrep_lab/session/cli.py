@@ -99,15 +99,12 @@ def _status(args: argparse.Namespace) -> int:
     return 0
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``run``, ``protocol check`` and ``session status``."""
-    p = sub.add_parser("run", help="run a protocol headless as a new session (or resume one)")
-    p.add_argument("protocol", nargs="?", metavar="PROTOCOL.toml", help="the protocol file")
+def add_session_arguments(p: argparse.ArgumentParser) -> None:
+    """The options that open a session (shared by ``run`` and ``tui``)."""
     p.add_argument("--resume", metavar="SESSION_DIR", default=None,
                    help="resume this session at its first unfinished step")
     p.add_argument("--sessions", default="sessions", metavar="DIR",
                    help="where new session folders go (default: sessions)")
-    p.add_argument("--name", default=None, help="session name (default: the protocol's)")
     p.add_argument("--operator", default="",
                    help="operator name, recorded in session.toml (default: none)")
     p.add_argument("--specimen", default="",
@@ -117,6 +114,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     lab.add_argument("--host", default=None, help="against the real controller at HOST")
     p.add_argument("--lab-settings", default=None, metavar="LAB.toml",
                    help="the real lab's tracker and trigger box settings (with --host)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``run``, ``protocol check`` and ``session status``."""
+    p = sub.add_parser("run", help="run a protocol headless as a new session (or resume one)")
+    p.add_argument("protocol", nargs="?", metavar="PROTOCOL.toml", help="the protocol file")
+    add_session_arguments(p)
+    p.add_argument("--name", default=None, help="session name (default: the protocol's)")
     p.add_argument("--confirm", action="store_true",
                    help="consent to every robot motion of this run (headless)")
     p.add_argument("--json", action="store_true", help="print one JSON line")

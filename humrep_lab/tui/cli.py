@@ -37,20 +37,10 @@ def _tui(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``tui``."""
+    from humrep_lab.session.cli import add_session_arguments
+
     p = sub.add_parser("tui", help="the operator's screen: run a protocol step by step")
     p.add_argument("protocol", nargs="?", default="protocols/dry-run.toml",
                    metavar="PROTOCOL.toml", help="the protocol (default: protocols/dry-run.toml)")
-    p.add_argument("--resume", default=None, metavar="SESSION_DIR",
-                   help="resume this session at its first unfinished step")
-    p.add_argument("--sessions", default="sessions", metavar="DIR",
-                   help="where new session folders go (default: sessions)")
-    p.add_argument("--operator", default="",
-                   help="operator name, recorded in session.toml (default: none)")
-    p.add_argument("--specimen", default="",
-                   help="specimen id, recorded in session.toml (default: none)")
-    lab = p.add_mutually_exclusive_group()
-    lab.add_argument("--sim", action="store_true", help="against the simulated lab")
-    lab.add_argument("--host", default=None, help="against the real controller at HOST")
-    p.add_argument("--lab-settings", default=None, metavar="LAB.toml",
-                   help="the real lab's tracker and trigger box settings (with --host)")
+    add_session_arguments(p)
     p.set_defaults(func=_tui)

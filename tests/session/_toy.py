@@ -27,6 +27,21 @@ def protocol(tmp: Path):
     return parse_protocol(TOML, tmp / "toy.toml")
 
 
+class AbortRecorder:
+    """A controller stand-in that records ABORT (the engine's abort path without a lab)."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self.aborted = threading.Event()
+
+    def abort(self) -> None:
+        self.aborted.set()
+
+    def close(self) -> None:
+        pass
+
+
 def handlers(kill_inside: str | None = None):
     def make(kind: str):
         def handler(ctx):

@@ -126,17 +126,6 @@ def test_fault_suspends_and_resume_is_a_new_attempt(store, tmp_path):
     assert recs == ["suspended", "done"]
 
 
-class _Controller:
-    def __init__(self):
-        self.aborted = threading.Event()
-
-    def abort(self):
-        self.aborted.set()
-
-    def close(self):
-        pass
-
-
 @pytest.mark.timeout(60)
 def test_abort_from_another_thread_reaches_the_controller_and_stops_the_step(tmp_path):
     proto = parse_protocol({"protocol": {"name": "mv", "trial_steps": ["prepare", "run"]},
@@ -154,7 +143,7 @@ def test_abort_from_another_thread_reaches_the_controller_and_stops_the_step(tmp
     handlers["run"] = run
     from humrep_lab.session.engine import Instruments
 
-    ctrl = _Controller()
+    ctrl = _toy.AbortRecorder()
     engine = Engine(store, proto.steps(), handlers, consent=ProtocolConsent(True),
                     instruments=Instruments(controller=ctrl))
     out = {}

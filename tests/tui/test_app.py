@@ -20,17 +20,6 @@ from tests.session import _toy
 pytestmark = pytest.mark.timeout(120)
 
 
-class _Controller:
-    def __init__(self):
-        self.aborted = threading.Event()
-
-    def abort(self):
-        self.aborted.set()
-
-    def close(self):
-        pass
-
-
 def _engine(tmp_path: Path, run_handler=None, controller=None):
     proto = parse_protocol({"protocol": {"name": "tui", "trial_steps": ["prepare", "map", "run",
                                                                         "report"]},
@@ -101,7 +90,7 @@ def test_abort_key_mid_run_reaches_the_controller(tmp_path):
         ctx.wait(120.0)
         return StepOutcome()
 
-    ctrl = _Controller()
+    ctrl = _toy.AbortRecorder()
     engine, consent, _store = _engine(tmp_path, run, ctrl)
 
     async def go():
@@ -123,7 +112,7 @@ def test_abort_key_mid_run_reaches_the_controller(tmp_path):
 
 
 def test_abort_while_the_question_is_open_answers_no(tmp_path):
-    ctrl = _Controller()
+    ctrl = _toy.AbortRecorder()
     engine, consent, _store = _engine(tmp_path, controller=ctrl)
 
     async def go():
