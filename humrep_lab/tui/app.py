@@ -10,6 +10,7 @@ Keys: ``r`` run / resume, ``a`` abort (always), ``q`` quit. Before the robot mov
 
 from __future__ import annotations
 
+import threading
 from dataclasses import replace
 from pathlib import Path
 from typing import ClassVar
@@ -170,10 +171,10 @@ class OperatorApp(App):
         """Abort: the engine sends the controller's ABORT at once (from a thread, so a slow
         network never freezes the screen) and the step stops."""
         if self.engine.state in (EngineState.RUNNING, EngineState.WAITING_OPERATOR):
+            # first: the ABORT leaves (a plain thread starts in microseconds; a network that
+            # hangs never freezes the screen), then the screen says so
+            threading.Thread(target=self.engine.request_abort, args=("operator abort (TUI)",),
+                             name="tui-abort", daemon=True).start()
             self._set_view(replace(self.view, message="ABORT requested: sending the "
                                                       "controller's ABORT"))
-            self._abort()
 
-    @work(thread=True, exit_on_error=False, group="abort")
-    def _abort(self) -> None:
-        self.engine.request_abort("operator abort (TUI)")

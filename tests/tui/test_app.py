@@ -106,7 +106,7 @@ def test_abort_key_mid_run_reaches_the_controller(tmp_path):
         return app
 
     app = asyncio.run(go())
-    assert ctrl.aborted.is_set()
+    assert ctrl.aborted.wait(30)   # sent from its own thread
     assert app.result.status == "aborted"
     assert [s for _, s in engine.status()] == ["done", "done", "aborted", "pending"]
 
@@ -125,7 +125,7 @@ def test_abort_while_the_question_is_open_answers_no(tmp_path):
         return app
 
     app = asyncio.run(go())
-    assert ctrl.aborted.is_set() and app.result.status == "aborted"
+    assert ctrl.aborted.wait(30) and app.result.status == "aborted"
 
 
 def test_ui_does_not_import_instruments():
