@@ -89,9 +89,20 @@ def map_step(ctx: StepContext) -> StepOutcome:
         vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default,
                                         n_rotations=n // 3))
         T_EE_H, labels = vt.T_EE_H, vt.labels
+    mode = _setting(ctx, "visibility", "required", str)
+    if mode not in ("required", "preferred", "off"):
+        raise InputFormatError(f"{mode!r}", field="settings.map.visibility",
+                               expected="required, preferred or off")
+    visibility = None if mode == "off" else _visibility(ctx)
     sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels,
-                           visibility=_visibility(ctx),
+                           visibility=visibility,
                            progress=lambda k, total: ctx.progress(k, total, "tool frames"))
+    if visibility is not None and mode == "preferred" and not sweep.chosen.feasible:
+        ctx.message("no feasible mapping keeps the hemisphere visible at every frame: mapped "
+                    "without the visibility constraint (the tracker may lose the body; "
+                    "verification then uses the joint stream and says so)")
+        sweep = map_toolframes(traj.times, traj.T_lab_humerus, T_EE_H, labels,
+                               progress=lambda k, total: ctx.progress(k, total, "tool frames"))
     report = write_outputs(sweep, path, ctx.dir, humerus_length=traj.humerus_length)
     name = trial_name(path)
     summary = {k: report[k] for k in ("feasible", "max_vel_utilisation", "toolframe_index",
