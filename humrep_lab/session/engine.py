@@ -140,9 +140,9 @@ class StepContext:
         self.instruments = engine.instruments
         self.settings: Mapping[str, Any] = spec.settings
 
-    def output(self, kind: str, key: str, *, trial_level: bool = True) -> Path:
-        """The file ``key`` of the latest completed step of ``kind`` before this one (the same
-        trial and repetition for trial steps, else any)."""
+    def completed(self, kind: str, *, trial_level: bool = True) -> tuple[Path, StepRecord]:
+        """The attempt folder and record of the latest completed step of ``kind`` before this
+        one (the same trial and repetition for trial steps, else any)."""
         for spec in reversed(self._engine.steps[: self.spec.index - 1]):
             if spec.kind != kind:
                 continue
@@ -153,13 +153,17 @@ class StepContext:
             if done is None:
                 raise SessionError(f"step {self.spec.name} needs {spec.name}, which has not "
                                    "completed")
-            path, rec = done
-            if key not in rec.outputs:
-                raise SessionError(f"step {spec.name} has no output {key!r} "
-                                   f"(it has {', '.join(rec.outputs) or 'none'})")
-            return path / rec.outputs[key]
+            return done
         raise SessionError(f"step {self.spec.name} needs an earlier {kind!r} step; the protocol "
                            "has none")
+
+    def output(self, kind: str, key: str, *, trial_level: bool = True) -> Path:
+        """The file ``key`` of :meth:`completed` ``(kind)``."""
+        path, rec = self.completed(kind, trial_level=trial_level)
+        if key not in rec.outputs:
+            raise SessionError(f"step {rec.step} has no output {key!r} "
+                               f"(it has {', '.join(rec.outputs) or 'none'})")
+        return path / rec.outputs[key]
 
     def has_step(self, kind: str) -> bool:
         return any(s.kind == kind for s in self._engine.steps[: self.spec.index - 1])

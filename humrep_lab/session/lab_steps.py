@@ -166,7 +166,6 @@ def _wait_idle(ctx: StepContext, ctrl: Any, name: str, timeout_s: float) -> Any:
     from instruments.fanuc.interface import ProgramState
 
     end = time.monotonic() + timeout_s
-    started = False
     while True:
         ctx.check_abort()
         st = ctrl.status()
@@ -175,9 +174,7 @@ def _wait_idle(ctx: StepContext, ctrl: Any, name: str, timeout_s: float) -> Any:
                                   f"{st.error_text or 'alarm'} (code {st.error_code})")
         if st.state is ProgramState.ABORTED:
             raise InstrumentFault("controller", f"{name} was aborted at line {st.line}")
-        if st.state in (ProgramState.RUNNING, ProgramState.PAUSED):
-            started = True
-        elif started or st.state is ProgramState.IDLE:
+        if st.state is ProgramState.IDLE:
             return st
         if time.monotonic() > end:
             raise InstrumentFault("controller", f"{name} still {st.state.value} after "
@@ -481,10 +478,7 @@ def refine_step(ctx: StepContext) -> StepOutcome:
     from instruments.fanuc.ls import program_name, save_ls
 
     if ctx.has_step("verify"):
-        _, rec = ctx.store.completed(next(s for s in ctx._engine.steps[: ctx.spec.index - 1]
-                                          if s.kind == "verify"
-                                          and s.trial == ctx.spec.trial
-                                          and s.repetition == ctx.spec.repetition))
+        _, rec = ctx.completed("verify")
         if rec.summary.get("all_pass"):
             return StepOutcome({}, {"refined": False, "reason": "every goal already met"})
     mapping = ctx.output("map", "mapping")
