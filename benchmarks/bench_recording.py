@@ -9,6 +9,10 @@ Cases:
   writer thread's CPU time as a share of one core, bytes per second written while recording
   (the unchunked ``.part``), the compacted file's size and the time ``close()`` took to compact
   it, the queue's high water.
+- ``codec_tracker_frame``: encode one tracker frame of the record cases (the markers message and
+  two poses) and decode its messages back, best of 7 over 5,000 frames: µs of CPU time per
+  frame (the writer thread's encoding share of a record, the reader's share of a replay; CPU
+  time, not wall time: the VM is shared).
 - ``recover``: recovery of the ``record_certus_max`` file with its summary cut off (what a crash
   leaves), seconds and messages.
 - ``kill9_loss``: the crash child killed with SIGKILL at 8 random moments: the largest data
@@ -33,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _common import emit, machine
 
+from humrep_lab.recording import schemas as S
 from humrep_lab.recording.reader import read_capture
 from humrep_lab.recording.recover import recover
 from humrep_lab.recording.replay import replay
@@ -61,13 +66,42 @@ def _paced(rate_hz: float, seconds: float, make, rec: Recorder, out: list,
     out.append(k)
 
 
-def record_case(path: Path, scale: float, seconds: float) -> dict:
-    rng = np.random.default_rng(1)
+def _frame_content(rng: np.random.Generator):
+    """10 markers, flags and two rigid bodies (a general rotation), as the record cases send."""
+    from scipy.spatial.transform import Rotation
+
     markers = rng.normal(0, 0.3, (10, 3))
     flags = np.zeros(10, np.uint8)
     T = np.eye(4)
+    T[:3, :3] = Rotation.from_rotvec([0.3, -0.2, 0.1]).as_matrix()
     T[:3, 3] = [1.0, 0.2, 0.3]
-    bodies = {"HS": RigidBodyPose(T, 5e-5, 6), "PROBE": RigidBodyPose(T, 4e-5, 4)}
+    return markers, flags, {"HS": RigidBodyPose(T, 5e-5, 6), "PROBE": RigidBodyPose(T, 4e-5, 4)}
+
+
+def _best_cpu(fn, repeat: int = 7):
+    """Minimum CPU time (s) of ``repeat`` calls, and the last result."""
+    best, result = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.process_time()
+        result = fn()
+        best = min(best, time.process_time() - t0)
+    return best, result
+
+
+def codec_case(n: int = 5000) -> dict:
+    markers, flags, bodies = _frame_content(np.random.default_rng(1))
+    frames = [TrackerFrame(k, k / CERTUS_HZ, 100.0 + k / CERTUS_HZ, markers, flags, bodies)
+              for k in range(n)]
+    t_enc, enc = _best_cpu(lambda: [S.encode_tracker_frame(f) for f in frames])
+    msgs = [(S.CHANNELS[m.key].schema, m.data) for ms in enc for m in ms]
+    t_dec, _ = _best_cpu(lambda: [S.decode_message(s, d) for s, d in msgs])
+    return {"encode_us_per_frame": t_enc / n * 1e6, "decode_us_per_frame": t_dec / n * 1e6,
+            "bytes_per_frame": sum(len(d) for _, d in msgs) / n}
+
+
+def record_case(path: Path, scale: float, seconds: float) -> dict:
+    rng = np.random.default_rng(1)
+    markers, flags, bodies = _frame_content(rng)
     tr_hz = CERTUS_HZ * scale
     page = 4
     page_hz = CONTROLLER_HZ * scale / page
@@ -125,6 +159,9 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     args = ap.parse_args()
     info = machine()
+    t0 = time.perf_counter()
+    r = codec_case()
+    emit("codec_tracker_frame", 5000, time.perf_counter() - t0, **r, **info)
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         for name, scale in (("record_certus_max", 1.0), ("record_certus_10x", 10.0)):

@@ -3,10 +3,11 @@
 Everything the writer, the reader, the recovery and the rerun logger know about a channel comes
 from :data:`CHANNELS` (a test checks every encoded message against its schema). Foxglove's
 well-known schemas where one fits, as **Protobuf** (the encoding both Foxglove and rerun's MCAP
-importer recognize; schemas built by :mod:`humrep_lab.recording.protobuf` from
-:data:`PROTO_TYPES`): ``foxglove.PoseInFrame`` for rigid-body poses, ``foxglove.PointCloud`` for
-the raw markers (float64 x, y, z), ``foxglove.FrameTransform`` for calibration transforms, each
-with our fields appended from number 100 (readers of the Foxglove schema skip them). Our own
+importer recognize; Foxglove's own definitions from ``foxglove-schemas-protobuf``, encoded and
+decoded by ``protobuf``): ``foxglove.PoseInFrame`` for rigid-body poses, ``foxglove.PointCloud``
+for the raw markers (float64 x, y, z), ``foxglove.FrameTransform`` for calibration transforms,
+each with our fields appended from number 100 (:data:`PROTO_EXTRA`; readers of the Foxglove
+schema skip them). Our own
 ``humrep.*`` schemas (joints, sync edges, session events, controller status, queue overflows)
 are JSON Schema + JSON (:data:`SCHEMAS`).
 
@@ -26,15 +27,18 @@ from __future__ import annotations
 import functools
 import json
 import math
-import struct
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from foxglove_schemas_protobuf import FrameTransform_pb2, PointCloud_pb2, PoseInFrame_pb2
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from google.protobuf.descriptor import Descriptor, FileDescriptor
+from google.protobuf.message import DecodeError, Message
+from mcap_protobuf.schema import build_file_descriptor_set
 
 from humrep_lab.errors import HumrepError
-from humrep_lab.recording import protobuf as pb
 from instruments.fanuc.interface import ControllerStatus, JointSamples, ProgramState
 from instruments.optotrak.interface import RigidBodyPose, TrackerFrame, TriggerEdge
 
@@ -145,57 +149,49 @@ SCHEMAS: dict[str, dict] = {
 }
 
 
-_FOX = "foxglove"
-PROTO_TYPES: dict[str, pb.MessageType] = {m.full_name: m for m in (
-    pb.MessageType("google.protobuf.Timestamp", "google/protobuf/timestamp.proto",
-                   (pb.Field("seconds", 1, "int64"), pb.Field("nanos", 2, "int32"))),
-    pb.MessageType("foxglove.Vector3", "foxglove/Vector3.proto",
-                   tuple(pb.Field(n, i + 1, "double") for i, n in enumerate("xyz"))),
-    pb.MessageType("foxglove.Quaternion", "foxglove/Quaternion.proto",
-                   tuple(pb.Field(n, i + 1, "double") for i, n in enumerate("xyzw"))),
-    pb.MessageType("foxglove.Pose", "foxglove/Pose.proto",
-                   (pb.Field("position", 1, "message", "foxglove.Vector3"),
-                    pb.Field("orientation", 2, "message", "foxglove.Quaternion")),
-                   imports=("foxglove/Quaternion.proto", "foxglove/Vector3.proto")),
-    pb.MessageType("foxglove.PackedElementField", "foxglove/PackedElementField.proto",
-                   (pb.Field("name", 1, "string"), pb.Field("offset", 2, "fixed32"),
-                    pb.Field("type", 3, "enum", "foxglove.PackedElementField.NumericType")),
-                   enums={"NumericType": {"UNKNOWN": 0, "UINT8": 1, "INT8": 2, "UINT16": 3,
-                                          "INT16": 4, "UINT32": 5, "INT32": 6, "FLOAT32": 7,
-                                          "FLOAT64": 8}}),
-    # Foxglove's fields, then ours from number 100 (device/host times, frame number, quality)
-    pb.MessageType("foxglove.PoseInFrame", "foxglove/PoseInFrame.proto",
-                   (pb.Field("timestamp", 1, "message", "google.protobuf.Timestamp"),
-                    pb.Field("frame_id", 2, "string"),
-                    pb.Field("pose", 3, "message", "foxglove.Pose"),
-                    pb.Field("frame_number", 100, "int64"),
-                    pb.Field("t_device_s", 101, "double"), pb.Field("t_host_s", 102, "double"),
-                    pb.Field("rms_error_m", 103, "double"),
-                    pb.Field("n_markers_used", 104, "int32")),
-                   imports=("foxglove/Pose.proto", "google/protobuf/timestamp.proto")),
-    pb.MessageType("foxglove.PointCloud", "foxglove/PointCloud.proto",
-                   (pb.Field("timestamp", 1, "message", "google.protobuf.Timestamp"),
-                    pb.Field("frame_id", 2, "string"),
-                    pb.Field("pose", 3, "message", "foxglove.Pose"),
-                    pb.Field("point_stride", 4, "fixed32"),
-                    pb.Field("fields", 5, "message", "foxglove.PackedElementField",
-                             repeated=True),
-                    pb.Field("data", 6, "bytes"),
-                    pb.Field("frame_number", 100, "int64"),
-                    pb.Field("t_device_s", 101, "double"), pb.Field("t_host_s", 102, "double"),
-                    pb.Field("marker_flags", 103, "bytes")),
-                   imports=("foxglove/PackedElementField.proto", "foxglove/Pose.proto",
-                            "google/protobuf/timestamp.proto")),
-    pb.MessageType("foxglove.FrameTransform", "foxglove/FrameTransform.proto",
-                   (pb.Field("timestamp", 1, "message", "google.protobuf.Timestamp"),
-                    pb.Field("parent_frame_id", 2, "string"),
-                    pb.Field("child_frame_id", 3, "string"),
-                    pb.Field("translation", 4, "message", "foxglove.Vector3"),
-                    pb.Field("rotation", 5, "message", "foxglove.Quaternion"),
-                    pb.Field("t_host_s", 102, "double")),
-                   imports=("foxglove/Quaternion.proto", "foxglove/Vector3.proto",
-                            "google/protobuf/timestamp.proto")),
-)}
+# Foxglove's schemas (foxglove-schemas-protobuf) with our fields appended from number 100: device
+# and host times, frame number, fit quality. Built into a pool of their own, so the package's
+# unextended classes in protobuf's default pool stay as they are.
+_FD = descriptor_pb2.FieldDescriptorProto
+_TIMES_PB = (("frame_number", 100, _FD.TYPE_INT64), ("t_device_s", 101, _FD.TYPE_DOUBLE),
+             ("t_host_s", 102, _FD.TYPE_DOUBLE))
+PROTO_EXTRA: dict[str, tuple[FileDescriptor, tuple[tuple[str, int, int], ...]]] = {
+    "foxglove.PoseInFrame": (PoseInFrame_pb2.DESCRIPTOR, (
+        *_TIMES_PB, ("rms_error_m", 103, _FD.TYPE_DOUBLE),
+        ("n_markers_used", 104, _FD.TYPE_INT32))),
+    "foxglove.PointCloud": (PointCloud_pb2.DESCRIPTOR, (
+        *_TIMES_PB, ("marker_flags", 103, _FD.TYPE_BYTES))),
+    "foxglove.FrameTransform": (FrameTransform_pb2.DESCRIPTOR, (
+        ("t_host_s", 102, _FD.TYPE_DOUBLE),)),
+}
+
+
+def _proto_classes() -> dict[str, type[Message]]:
+    """The message class of every :data:`PROTO_EXTRA` schema, Foxglove's fields + ours."""
+    pool = descriptor_pool.DescriptorPool()
+    extra = {full: fields for full, (_, fields) in PROTO_EXTRA.items()}
+    added: set[str] = set()
+
+    def add(fd: FileDescriptor) -> None:
+        if fd.name in added:
+            return
+        for dep in fd.dependencies:
+            add(dep)
+        proto = descriptor_pb2.FileDescriptorProto()
+        fd.CopyToProto(proto)
+        for m in proto.message_type:
+            for name, number, type_ in extra.get(f"{proto.package}.{m.name}", ()):
+                m.field.add(name=name, number=number, type=type_, label=_FD.LABEL_OPTIONAL)
+        pool.Add(proto)
+        added.add(fd.name)
+
+    for fd, _ in PROTO_EXTRA.values():
+        add(fd)
+    return {full: message_factory.GetMessageClass(pool.FindMessageTypeByName(full))
+            for full in PROTO_EXTRA}
+
+
+PROTO_CLASSES = _proto_classes()
 # what each Foxglove schema is, and what our added fields (>= 100) mean
 PROTO_DOCS = {
     "foxglove.PoseInFrame": "a rigid body's pose T_OT_body (m); frame_number, t_device_s "
@@ -210,7 +206,7 @@ PROTO_DOCS = {
 
 def schema_encoding(name: str) -> str:
     """``protobuf`` for the Foxglove schemas, ``jsonschema`` for ours."""
-    return "protobuf" if name in PROTO_TYPES else "jsonschema"
+    return "protobuf" if name in PROTO_CLASSES else "jsonschema"
 
 
 @dataclass(frozen=True)
@@ -225,7 +221,7 @@ class ChannelDef:
 
     @property
     def message_encoding(self) -> str:
-        return "protobuf" if self.schema in PROTO_TYPES else "json"
+        return "protobuf" if self.schema in PROTO_CLASSES else "json"
 
     def metadata(self) -> dict[str, str]:
         """The MCAP channel metadata (the descriptor: units, frame, what it is)."""
@@ -271,20 +267,39 @@ def decode_metadata(data: Mapping[str, str]) -> dict[str, Any]:
 def schema_bytes(name: str) -> bytes:
     """The schema of ``name`` as registered in the file: a FileDescriptorSet for the Foxglove
     (protobuf) ones, the JSON schema for ours."""
-    if name in PROTO_TYPES:
-        return pb.file_descriptor_set(PROTO_TYPES, name)
+    if name in PROTO_CLASSES:
+        return build_file_descriptor_set(PROTO_CLASSES[name]).SerializeToString()
     return json.dumps(SCHEMAS[name], sort_keys=True).encode()
 
 
+@functools.cache
+def _plan(d: Descriptor) -> tuple[tuple[str, bool, bool], ...]:
+    """(name, is a message, is repeated) of each field of a message type."""
+    return tuple((f.name, f.message_type is not None, f.is_repeated) for f in d.fields)
+
+
+def _doc(msg: Message) -> dict[str, Any]:
+    """A protobuf message as a dict: every field (proto3 defaults where absent), sub-messages as
+    dicts, enums as numbers."""
+    out: dict[str, Any] = {}
+    for name, sub, rep in _plan(msg.DESCRIPTOR):
+        v = getattr(msg, name)
+        if sub:
+            v = [_doc(x) for x in v] if rep else _doc(v)
+        out[name] = v
+    return out
+
+
 def decode_message(schema: str, data: bytes) -> dict[str, Any]:
-    """A message's document (protobuf or JSON by its schema), the same shape either way. The
-    tracker's messages in our own layout take a fast path (checked key by key; anything else,
-    e.g. a file rewritten by another tool, goes through the generic decoder)."""
-    if schema in PROTO_TYPES:
-        fast = _FAST_DECODERS.get(schema)
-        doc = fast(data) if fast is not None else None
-        return doc if doc is not None else pb.decode(PROTO_TYPES, schema, data)
-    return json.loads(data)
+    """A message's document (protobuf or JSON by its schema), the same shape either way
+    (a malformed message raises ValueError)."""
+    cls = PROTO_CLASSES.get(schema)
+    if cls is None:
+        return json.loads(data)
+    try:
+        return _doc(cls.FromString(data))
+    except DecodeError as exc:
+        raise ValueError(f"not a {schema} message ({exc})") from None
 
 
 # -- encoding -----------------------------------------------------------------------------------
@@ -366,7 +381,8 @@ _XYZ_FIELDS = [{"name": n, "offset": 8 * i, "type": 8} for i, n in enumerate("xy
 
 @dataclass(frozen=True)
 class Encoded:
-    """One MCAP message: channel key and topic, times (ns), sequence and JSON bytes."""
+    """One MCAP message: channel key and topic, times (ns), sequence and payload bytes (JSON
+    or protobuf, by the channel's schema)."""
 
     key: str
     topic: str
@@ -410,37 +426,8 @@ def _pb_stamp(t_s: float) -> dict[str, int]:
     return {"seconds": ns // 1_000_000_000, "nanos": ns % 1_000_000_000}
 
 
-def _pb(schema: str, doc: Mapping[str, Any]) -> bytes:
-    return pb.encode(PROTO_TYPES, schema, doc)
-
-
-# The tracker's messages are the hot path (thousands per second at 10x the Certus' rate): their
-# bytes are laid out here field by field in the order and with the keys of PROTO_TYPES (a test
-# holds them equal to the generic encoder's output).
-_K, _V, _LD = pb.key, pb.varint, pb.length_delimited
-_F8 = struct.Struct("<d")
-_POSE_STRUCT = struct.Struct("<BBBdBdBdBBBdBdBdBd")      # Pose{position{x,y,z}, orientation}
-_POSE_KEYS = (0x0A, 27, 0x09, 0x11, 0x19, 0x12, 36, 0x09, 0x11, 0x19, 0x21)
-
-
-def _pose_bytes(px: float, py: float, pz: float, x: float, y: float, z: float, w: float
-                ) -> bytes:
-    k = _POSE_KEYS
-    return _POSE_STRUCT.pack(k[0], k[1], k[2], px, k[3], py, k[4], pz, k[5], k[6], k[7], x,
-                             k[8], y, k[9], z, k[10], w)
-
-
-def _stamp_bytes(t_s: float) -> bytes:
-    ns = _ns(t_s)
-    return _LD(1, _K(1, 0) + _V(ns // 1_000_000_000) + _K(2, 0) + _V(ns % 1_000_000_000))
-
-
-_OT = _LD(2, b"OT")
-_CLOUD_CONST = (_OT + _LD(3, _pose_bytes(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
-                + _K(4, 5) + struct.pack("<I", 24)
-                + b"".join(_LD(5, pb.encode(PROTO_TYPES, "foxglove.PackedElementField", f))
-                           for f in _XYZ_FIELDS))
-_K100, _K101, _K102, _K103, _K104 = _K(100, 0), _K(101, 1), _K(102, 1), _K(103, 1), _K(104, 0)
+_POSE_IN_FRAME = PROTO_CLASSES["foxglove.PoseInFrame"]
+_POINT_CLOUD = PROTO_CLASSES["foxglove.PointCloud"]
 
 
 def encode_tracker_frame(fr: TrackerFrame) -> list[Encoded]:
@@ -449,96 +436,21 @@ def encode_tracker_frame(fr: TrackerFrame) -> list[Encoded]:
     m = np.ascontiguousarray(np.asarray(fr.markers_m, dtype="<f8").reshape(-1, 3)).tobytes()
     flags = np.asarray(fr.marker_flags).astype(np.uint8).reshape(-1).tobytes()
     fn, th, td = int(fr.frame_number), float(fr.t_host_s), float(fr.t_device_s)
-    stamp = _stamp_bytes(th)
-    times = _K100 + _V(fn) + _K101 + _F8.pack(td) + _K102 + _F8.pack(th)
+    stamp = _pb_stamp(th)
     log, pub = _ns(th), _ns(td if math.isfinite(td) else th)
-    out = [Encoded("markers", CHANNELS["markers"].topic, log, pub, fn,
-                   stamp + _CLOUD_CONST + _LD(6, m) + times + pb.length_delimited(103, flags))]
+    out = [Encoded("markers", CHANNELS["markers"].topic, log, pub, fn, _POINT_CLOUD(
+        timestamp=stamp, frame_id="OT", pose=_IDENTITY_POSE, point_stride=24, fields=_XYZ_FIELDS,
+        data=m, frame_number=fn, t_device_s=td, t_host_s=th, marker_flags=flags
+    ).SerializeToString())]
     for name, body in fr.bodies.items():
         T = np.asarray(body.T_OT_body, dtype=float)
         if not np.isfinite(T).all():
             continue                      # undetermined this frame: the reader fills NaN
-        x, y, z, w = quat_from_matrix(T[:3, :3])
-        px, py, pz = T[:3, 3].tolist()
-        out.append(Encoded("body", body_topic(name), log, pub, fn,
-                           stamp + _OT + _LD(3, _pose_bytes(px, py, pz, x, y, z, w)) + times
-                           + _K103 + _F8.pack(float(body.rms_error_m))
-                           + _K104 + _V(int(body.n_markers_used))))
+        out.append(Encoded("body", body_topic(name), log, pub, fn, _POSE_IN_FRAME(
+            timestamp=stamp, frame_id="OT", pose=pose_from_matrix(T), frame_number=fn,
+            t_device_s=td, t_host_s=th, rms_error_m=float(body.rms_error_m),
+            n_markers_used=int(body.n_markers_used)).SerializeToString()))
     return out
-
-
-def _stamp_at(b: bytes) -> tuple[dict[str, int], int] | None:
-    """The timestamp sub-message at the start of ``b`` in our layout, and where it ends."""
-    if len(b) < 6 or b[0] != 0x0A or b[2] != 0x08:
-        return None
-    end = 2 + b[1]
-    sec, i = pb.read_varint(b, 3)
-    if i >= end or b[i] != 0x10:
-        return None
-    nsec, i = pb.read_varint(b, i + 1)
-    return ({"seconds": sec, "nanos": nsec}, end) if i == end else None
-
-
-def _times_at(b: bytes, i: int) -> tuple[int, float, float, int] | None:
-    if b[i:i + 2] != _K100:
-        return None
-    fn, i = pb.read_varint(b, i + 2)
-    if b[i:i + 2] != _K101 or b[i + 10:i + 12] != _K102:
-        return None
-    return fn, _F8.unpack_from(b, i + 2)[0], _F8.unpack_from(b, i + 12)[0], i + 20
-
-
-def _fast_pose(b: bytes) -> dict[str, Any] | None:
-    st = _stamp_at(b)
-    if st is None:
-        return None
-    stamp, i = st
-    if b[i:i + 4] != _OT or b[i + 4:i + 6] != b"\x1a\x43":
-        return None
-    v = _POSE_STRUCT.unpack_from(b, i + 6)
-    if (v[0], v[1], v[2], v[4], v[6], v[8], v[9], v[10], v[12], v[14], v[16]) != _POSE_KEYS:
-        return None
-    t = _times_at(b, i + 6 + _POSE_STRUCT.size)
-    if t is None:
-        return None
-    fn, td, th, j = t
-    if b[j:j + 2] != _K103 or b[j + 10:j + 12] != _K104:
-        return None
-    used, k = pb.read_varint(b, j + 12)
-    if k != len(b):
-        return None
-    return {"timestamp": stamp, "frame_id": "OT",
-            "pose": {"position": {"x": v[3], "y": v[5], "z": v[7]},
-                     "orientation": {"x": v[11], "y": v[13], "z": v[15], "w": v[17]}},
-            "frame_number": fn, "t_device_s": td, "t_host_s": th,
-            "rms_error_m": _F8.unpack_from(b, j + 2)[0], "n_markers_used": used}
-
-
-def _fast_cloud(b: bytes) -> dict[str, Any] | None:
-    st = _stamp_at(b)
-    if st is None:
-        return None
-    stamp, i = st
-    n = len(_CLOUD_CONST)
-    if b[i:i + n] != _CLOUD_CONST or b[i + n] != 0x32:
-        return None
-    ln, j = pb.read_varint(b, i + n + 1)
-    data = b[j:j + ln]
-    t = _times_at(b, j + ln)
-    if t is None:
-        return None
-    fn, td, th, k = t
-    if b[k:k + 2] != pb.key(103, 2):
-        return None
-    lf, k2 = pb.read_varint(b, k + 2)
-    if k2 + lf != len(b):
-        return None
-    return {"timestamp": stamp, "frame_id": "OT", "pose": _IDENTITY_POSE, "point_stride": 24,
-            "fields": _XYZ_FIELDS, "data": data, "frame_number": fn, "t_device_s": td,
-            "t_host_s": th, "marker_flags": b[k2:]}
-
-
-_FAST_DECODERS = {"foxglove.PoseInFrame": _fast_pose, "foxglove.PointCloud": _fast_cloud}
 
 
 def encode_joint_samples(js: JointSamples) -> list[Encoded]:
@@ -578,10 +490,11 @@ def encode_status(st: StatusSample) -> list[Encoded]:
 def encode_transform(tr: StaticTransform) -> list[Encoded]:
     pose = pose_from_matrix(np.asarray(tr.T_parent_child, dtype=float))
     th = float(tr.t_host_s)
-    return [Encoded("tf", CHANNELS["tf"].topic, _ns(th), _ns(th), 0, _pb(
-        "foxglove.FrameTransform", {"timestamp": _pb_stamp(th), "parent_frame_id": tr.parent,
-                                    "child_frame_id": tr.child, "translation": pose["position"],
-                                    "rotation": pose["orientation"], "t_host_s": th}))]
+    return [Encoded("tf", CHANNELS["tf"].topic, _ns(th), _ns(th), 0,
+                    PROTO_CLASSES["foxglove.FrameTransform"](
+                        timestamp=_pb_stamp(th), parent_frame_id=tr.parent,
+                        child_frame_id=tr.child, translation=pose["position"],
+                        rotation=pose["orientation"], t_host_s=th).SerializeToString())]
 
 
 def encode_overflow(ov: Overflow) -> list[Encoded]:

@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from humrep_lab.recording import protobuf as pb
 from humrep_lab.recording import schemas as S
 from humrep_lab.recording.reader import capture_from_items, read_capture
 from humrep_lab.recording.recover import recover
@@ -73,15 +72,14 @@ def test_every_message_matches_its_schema_and_channel():
             doc = S.decode_message(schema, m.data)
             if schema in S.SCHEMAS:
                 _validate(json.loads(m.data), S.SCHEMAS[schema])
-            else:                       # every field written, and re-encoding is exact
-                assert set(doc) == {f.name for f in S.PROTO_TYPES[schema].fields}
-                assert pb.encode(S.PROTO_TYPES, schema, doc) == m.data
-                generic = pb.decode(S.PROTO_TYPES, schema, m.data)
-                assert pb.encode(S.PROTO_TYPES, schema, generic) == m.data
-                # another writer's layout (an extra unknown field): the fast path steps aside
-                other = m.data + pb.key(200, 0) + pb.varint(7)
-                assert pb.encode(S.PROTO_TYPES, schema, S.decode_message(schema, other)) \
-                    == m.data
+            else:                       # every field decoded, and re-encoding is exact
+                cls = S.PROTO_CLASSES[schema]
+                assert set(doc) == {f.name for f in cls.DESCRIPTOR.fields}
+                assert cls(**doc).SerializeToString() == m.data
+                # another writer's message (an unknown field 200 appended) reads the same
+                assert S.decode_message(schema, m.data + bytes.fromhex("c00c07")) == doc
+                with pytest.raises(ValueError, match=schema):
+                    S.decode_message(schema, m.data[:-1])
             assert m.log_time == round(doc["t_host_s"] * 1e9)
             seen.add(schema)
     assert seen == set(S.SCHEMAS) | set(S.PROTO_DOCS)   # every schema exercised, none unused
@@ -89,54 +87,83 @@ def test_every_message_matches_its_schema_and_channel():
         assert json.loads(S.schema_bytes(name))["title"] == name
 
 
-# google/protobuf/descriptor.proto, the part a FileDescriptorSet needs (to read ours back)
-_DESC = {m.full_name: m for m in (
-    pb.MessageType("d.Set", "d", (pb.Field("file", 1, "message", "d.File", repeated=True),)),
-    pb.MessageType("d.File", "d", (pb.Field("name", 1, "string"), pb.Field("package", 2, "string"),
-                                   pb.Field("message_type", 4, "message", "d.Msg", repeated=True),
-                                   pb.Field("syntax", 12, "string"))),
-    pb.MessageType("d.Msg", "d", (pb.Field("name", 1, "string"),
-                                  pb.Field("field", 2, "message", "d.Fld", repeated=True))),
-    pb.MessageType("d.Fld", "d", (pb.Field("name", 1, "string"), pb.Field("number", 3, "int32"),
-                                  pb.Field("label", 4, "enum"), pb.Field("type", 5, "enum"),
-                                  pb.Field("type_name", 6, "string"))),
-)}
+def test_our_protobuf_schemas_are_foxglove_s_plus_fields_from_100():
+    """Every field number below 100 is Foxglove's own (same name, type, sub-message), ours
+    are all from 100 on; and a reader that knows only Foxglove's schema reads our messages."""
+    import foxglove_schemas_protobuf.FrameTransform_pb2 as ft
+    import foxglove_schemas_protobuf.PointCloud_pb2 as pc
+    import foxglove_schemas_protobuf.PoseInFrame_pb2 as pf
+
+    foxglove = {"foxglove.PoseInFrame": pf.PoseInFrame, "foxglove.PointCloud": pc.PointCloud,
+                "foxglove.FrameTransform": ft.FrameTransform}
+    assert set(foxglove) == set(S.PROTO_CLASSES) == set(S.PROTO_DOCS)
+    for name, cls in S.PROTO_CLASSES.items():
+        theirs = {f.number: f for f in foxglove[name].DESCRIPTOR.fields}
+        for f in cls.DESCRIPTOR.fields:
+            if f.number < 100:
+                t = theirs.pop(f.number)
+                assert (f.name, f.type, getattr(f.message_type, "full_name", None)) == \
+                    (t.name, t.type, getattr(t.message_type, "full_name", None))
+        assert not theirs                              # none of Foxglove's fields left out
+    for item in _all_kinds():
+        for m in S.encode(item):
+            name = S.CHANNELS[m.key].schema
+            if name in foxglove:
+                msg = foxglove[name].FromString(m.data)
+                ours = S.decode_message(name, m.data)
+                assert msg.timestamp.seconds == ours["timestamp"]["seconds"]
+                assert msg.timestamp.nanos == ours["timestamp"]["nanos"]
 
 
-def test_protobuf_schemas_are_complete_descriptor_sets():
-    for name in S.PROTO_DOCS:
-        fds = pb.decode(_DESC, "d.Set", S.schema_bytes(name))
-        files = [f["name"] for f in fds["file"]]
-        assert len(files) == len(set(files)) and files[-1] == S.PROTO_TYPES[name].file
-        defined = {f"{f['package']}.{m['name']}" for f in fds["file"]
-                   for m in f["message_type"]}
-        assert name in defined
-        for f in fds["file"]:
-            assert f["syntax"] == "proto3"
-            for m in f["message_type"]:
-                full = f"{f['package']}.{m['name']}"
-                spec = {x.number: x for x in S.PROTO_TYPES[full].fields}
-                for fld in m["field"]:
-                    assert spec[fld["number"]].name == fld["name"]
-                    if fld["type"] == 11:             # a message type it needs is in the set
-                        assert fld["type_name"].lstrip(".") in defined
+# Messages as the hand-written encoder before the switch to protobuf wrote them (every field,
+# also zeros): files recorded then (the session in sessions/) must read back exactly.
+_OLD = {
+    "foxglove.PointCloud":
+        "0a08080c1080cab5ee0112024f541a430a1b0900000000000000001100000000000000001900000000"
+        "00000000122409000000000000000011000000000000000019000000000000000021000000000000f0"
+        "3f25180000002a0a0a0178150000000018082a0a0a0179150800000018082a0a0a017a151000000018"
+        "0832309a9999999999b93f9a9999999999c9bf333333333333d33f000000000000f87f000000000000"
+        "f87f000000000000f87fa00607a906000000000000f87fb1060000000000002940ba06020002",
+    "foxglove.PoseInFrame":
+        "0a08080c1080cab5ee0112024f541a430a1b09000000000000c03f11000000000000e0bf1955555555"
+        "5555d53f122409000000000000000011000000000000000019cc3b7f669ea0e63f21cd3b7f669ea0e6"
+        "3fa00607a906000000000000f87fb1060000000000002940b9062d431cebe2360a3fc00606",
+    "foxglove.FrameTransform":
+        "0a0708031080e59a771201521a024f54221b09000000000000c03f11000000000000e0bf1955555555"
+        "5555d53f2a2409000000000000000011000000000000000019cc3b7f669ea0e63f21cd3b7f669ea0e6"
+        "3fb1060000000000000a40",
+}
 
 
-def test_protobuf_wire_format_known_answers():
-    """Examples of the protobuf encoding guide: 150 in field 1 is 08 96 01; "testing" in
-    field 2 is 12 07 74 65 73 74 69 6e 67; -1 as int32/int64 takes 10 bytes."""
-    types = {"t.M": pb.MessageType("t.M", "t", (pb.Field("a", 1, "int32"),
-                                                pb.Field("b", 2, "string"),
-                                                pb.Field("c", 3, "double")))}
-    data = pb.encode(types, "t.M", {"a": 150, "b": "testing", "c": 1.0})
-    assert data[:3] == bytes.fromhex("089601")
-    assert data[3:12] == bytes.fromhex("120774657374696e67")
-    assert data[12:] == bytes.fromhex("19000000000000f03f")       # fixed64 little-endian
-    neg = pb.encode(types, "t.M", {"a": -1})
-    assert neg[:11] == bytes.fromhex("08ffffffffffffffffff01")
-    assert pb.decode(types, "t.M", neg)["a"] == -1
-    with pytest.raises(pb.ProtobufError, match="truncated"):
-        pb.decode(types, "t.M", data[:-2])
+def test_messages_of_the_earlier_encoder_read_back_exactly():
+    """A frame 7 at host time 12.5 s (no device time), markers (0.1, -0.2, 0.3) and a missing
+    one flagged 2, the body at (0.125, -0.5, 1/3) turned 90° about z, rms 5e-5 m, 6 markers;
+    a transform R ← OT the same at 3.25 s: decoded and re-encoded by today's code."""
+    T = np.eye(4)
+    T[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+    T[:3, 3] = [0.125, -0.5, 1.0 / 3]
+    docs = {k: S.decode_message(k, bytes.fromhex(v)) for k, v in _OLD.items()}
+    cloud, pose, tf = (docs[k] for k in _OLD)
+    xyz, flags = S.decode_markers(cloud)
+    assert xyz[0].tolist() == [0.1, -0.2, 0.3] and np.isnan(xyz[1]).all()
+    assert flags.tolist() == [0, 2]
+    for d in (cloud, pose):
+        assert (d["frame_number"], d["t_host_s"], d["frame_id"]) == (7, 12.5, "OT")
+        assert math.isnan(d["t_device_s"])
+        assert d["timestamp"] == {"seconds": 12, "nanos": 500_000_000}
+    p = S.decode_pose(pose)
+    assert (p.rms_error_m, p.n_markers_used) == (5e-5, 6)
+    assert np.abs(p.T_OT_body - T).max() <= 4 * EPS
+    assert p.T_OT_body[:3, 3].tolist() == T[:3, 3].tolist()        # positions bit for bit
+    st = S.decode_transform(tf)
+    assert (st.parent, st.child, st.t_host_s) == ("R", "OT", 3.25)
+    assert np.abs(st.T_parent_child - T).max() <= 4 * EPS
+    fr = TrackerFrame(7, math.nan, 12.5, xyz, flags, {"HS": p})
+    new = {S.CHANNELS[m.key].schema: m.data for m in S.encode(fr)}
+    new |= {S.CHANNELS[m.key].schema: m.data
+            for m in S.encode(S.StaticTransform("R", "OT", st.T_parent_child, 3.25))}
+    for k in _OLD:                 # today's bytes (zeros left out) hold the same values
+        assert S.PROTO_CLASSES[k](**docs[k]).SerializeToString() == new[k]
 
 
 def test_quaternion_codec_matches_scipy(rng):
@@ -197,6 +224,21 @@ def test_round_trip_through_the_official_reader(tmp_path):
         assert sum(1 for _ in r.iter_messages()) == n_msgs
         ch = next(ch for ch in summary.channels.values() if ch.topic == "/robot/joints")
         assert ch.metadata["units"] == "rad" and ch.message_encoding == "json"
+    from mcap_protobuf.decoder import DecoderFactory
+
+    # the protobuf channels decoded from the file's own schema records alone (mcap's protobuf
+    # support builds the classes from each FileDescriptorSet), not from our classes
+    pb_topics = [ch.topic for ch in summary.channels.values() if ch.message_encoding == "protobuf"]
+    n_pb = 0
+    with open(path, "rb") as f:
+        r = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, _, msg, proto in r.iter_decoded_messages(topics=pb_topics):
+            assert {fd.name for fd in proto.DESCRIPTOR.fields} == \
+                {fd.name for fd in S.PROTO_CLASSES[schema.name].DESCRIPTOR.fields}
+            assert proto.SerializeToString() == msg.data
+            assert round(proto.t_host_s * 1e9) == msg.log_time
+            n_pb += 1
+    assert n_pb == sum(counts[t] for t in pb_topics) > 0
 
     cap = read_capture(path)
     live = capture_from_items(items, attachments=atts,
