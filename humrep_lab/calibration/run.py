@@ -17,6 +17,8 @@ tracker frames inside the rest, trimmed at both ends, become that station's obse
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,6 +28,7 @@ from numpy.typing import NDArray
 from humrep_lab.calibration.capture import FrameCapture
 from humrep_lab.calibration.frames import CalibrationError
 from humrep_lab.calibration.plan import CalibrationPlan, to_programs, write_programs
+from instruments.fanuc.idle import ended, wait_ended
 
 Array = NDArray[np.float64]
 
@@ -87,20 +90,16 @@ def _marker_speed(t: Array, markers: Array, half_window_s: float) -> Array:
     return np.where(np.isfinite(v), v, np.inf)
 
 
-def _idle(controller, deadline: float, what: str) -> bool:
-    """True when the controller is idle; raise on abort/alarm or past the deadline."""
-    from instruments.fanuc.interface import ProgramState
+@contextmanager
+def _program_errors() -> Iterator[None]:
+    """A program that stopped (alarm, abort) or overran while waited for
+    (:mod:`instruments.fanuc.idle`) becomes a CalibrationError."""
+    from instruments.fanuc.errors import ProgramOverdueError, ProgramStoppedError
 
-    st = controller.status()
-    if st.state == ProgramState.IDLE:
-        return True
-    if st.state in (ProgramState.ABORTED, ProgramState.ALARM):
-        raise CalibrationError(f"{what}: controller {st.state.value} at line {st.line} "
-                               f"({st.error_code} {st.error_text})")
-    if time.monotonic() > deadline:
-        raise CalibrationError(f"{what}: controller still {st.state.value} at line {st.line} "
-                               "after the time allowed")
-    return False
+    try:
+        yield
+    except (ProgramStoppedError, ProgramOverdueError) as exc:
+        raise CalibrationError(str(exc)) from exc
 
 
 def move_to(controller, q, out_dir: str | Path, *, name: str, confirm: bool,
@@ -124,9 +123,9 @@ def move_to(controller, q, out_dir: str | Path, *, name: str, confirm: bool,
                                "(read-back differs)")
     deadline = time.monotonic() + timeout_s
     try:
-        controller.run(prog.name, confirm=confirm)
-        while not _idle(controller, deadline, prog.name):
-            time.sleep(s.poll_s)
+        with _program_errors():
+            controller.run(prog.name, confirm=confirm)
+            wait_ended(controller, prog.name, deadline, poll_s=s.poll_s)
     except BaseException:
         controller.abort()
         raise
@@ -164,24 +163,24 @@ def run_plan(controller, tracker, plan: CalibrationPlan, out_dir: str | Path, *,
     stream = None
     started = False
     try:
-        controller.run(init.name, confirm=confirm)
-        while not _idle(controller, deadline, init.name):
-            time.sleep(s.poll_s)
-        tracker.configure(tracker_settings)
-        tracker.start()
-        started = True
-        stream = controller.open_joint_stream()
-        controller.run(main.name, confirm=confirm)
-        idle = False
-        while True:          # one more read after idle: what arrived with the last status
-            page = stream.read(s.poll_s)
-            if len(page):
-                tq.append(page.t_controller_s)
-                qq.append(page.q)
-            frames.extend(tracker.get_frames(s.poll_s))
-            if idle:
-                break
-            idle = _idle(controller, deadline, main.name)
+        with _program_errors():
+            controller.run(init.name, confirm=confirm)
+            wait_ended(controller, init.name, deadline, poll_s=s.poll_s)
+            tracker.configure(tracker_settings)
+            tracker.start()
+            started = True
+            stream = controller.open_joint_stream()
+            controller.run(main.name, confirm=confirm)
+            idle = False
+            while True:      # one more read after idle: what arrived with the last status
+                page = stream.read(s.poll_s)
+                if len(page):
+                    tq.append(page.t_controller_s)
+                    qq.append(page.q)
+                frames.extend(tracker.get_frames(s.poll_s))
+                if idle:
+                    break
+                idle = ended(controller, main.name, deadline) is not None
     except BaseException:
         controller.abort()
         raise

@@ -162,24 +162,17 @@ def _tracker_settings(instr: Instruments, rate_hz: float = CAPTURE_RATE_HZ):
 
 
 def _wait_idle(ctx: StepContext, ctrl: Any, name: str, timeout_s: float) -> Any:
-    """Poll STATUS until ``name`` has ended; an alarm suspends the step (a fault)."""
-    from instruments.fanuc.interface import ProgramState
+    """Poll STATUS until ``name`` has ended (:func:`instruments.fanuc.idle.wait_ended`); an
+    alarm, an abort on the controller or overtime suspends the step (a fault); the operator's
+    abort interrupts the wait."""
+    from instruments.fanuc.errors import ProgramOverdueError, ProgramStoppedError
+    from instruments.fanuc.idle import wait_ended
 
-    end = time.monotonic() + timeout_s
-    while True:
-        ctx.check_abort()
-        st = ctrl.status()
-        if st.state is ProgramState.ALARM:
-            raise InstrumentFault("controller", f"{st.program or name} line {st.line}: "
-                                  f"{st.error_text or 'alarm'} (code {st.error_code})")
-        if st.state is ProgramState.ABORTED:
-            raise InstrumentFault("controller", f"{name} was aborted at line {st.line}")
-        if st.state is ProgramState.IDLE:
-            return st
-        if time.monotonic() > end:
-            raise InstrumentFault("controller", f"{name} still {st.state.value} after "
-                                                f"{timeout_s:.0f} s")
-        ctx.wait(0.02)
+    try:
+        return wait_ended(ctrl, name, time.monotonic() + timeout_s, poll_s=0.02,
+                          sleep=ctx.wait, check=ctx.check_abort)
+    except (ProgramStoppedError, ProgramOverdueError) as exc:
+        raise InstrumentFault("controller", str(exc)) from exc
 
 
 def capture_run(ctx: StepContext, main: str, init: str, out: Path, *,

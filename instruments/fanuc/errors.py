@@ -53,8 +53,17 @@ class ConfirmationRequired(ControllerError):
     """RUN without the operator's explicit confirmation."""
 
 
+class ProgramStoppedError(ControllerError):
+    """A program being waited for ended in an alarm or was aborted (``code``/``text``: the
+    controller's)."""
+
+
+class ProgramOverdueError(ControllerError):
+    """A program being waited for was still running (or paused) past the time allowed."""
+
+
 __all__ = [
     "ConfirmationRequired", "ControllerConnectionError", "ControllerError", "ControllerLoginError",
     "ControllerTimeoutError", "DeviceFullError", "ProgramInUseError", "ProgramLoadError",
-    "ReadbackMismatchError", "WriteProtectedError",
+    "ProgramOverdueError", "ProgramStoppedError", "ReadbackMismatchError", "WriteProtectedError",
 ]
