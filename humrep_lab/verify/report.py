@@ -46,16 +46,9 @@ from humrep_lab import __version__
 from humrep_lab.errors import InputFormatError
 from humrep_lab.fileio import atomic_path, atomic_write, json_safe, write_json
 from humrep_lab.motion.activities import Activity, parse_activity
-from humrep_lab.verify.metrics import LOAD_GOAL_PERCENT
+from humrep_lab.verify.metrics import GOAL_OF, GOALS_PERCENT, LOAD_GOAL_PERCENT, METRICS
+from humrep_lab.verify.signals import AXES, VARIABLES
 
-VARIABLES: tuple[str, ...] = (
-    "position", "orientation",
-    "linear_velocity", "angular_velocity",
-    "linear_acceleration", "angular_acceleration",
-)
-AXES: tuple[str, ...] = ("ML", "AP", "IS")
-MAGNITUDES: tuple[str, ...] = ("magnitude_of_difference", "difference_of_magnitudes")
-COMPONENTS: tuple[str, ...] = AXES + MAGNITUDES
 KINETIC_QUANTITIES: tuple[str, ...] = ("axial_force", "bending_moment", "torsional_moment")
 ACTIVITY_ORDER: tuple[str, ...] = tuple(a.value for a in Activity)
 
@@ -65,12 +58,6 @@ KINETICS_FILE = "kinetics.parquet"
 KINETICS_JSON = "kinetics.json"
 MARKER_FILE = ".humrep_report"      # marks a folder written by this module ("trial"/"library")
 
-DEFAULT_GOALS: dict[str, float] = {"pose": 5.0, "velocity": 10.0, "acceleration": 15.0}
-GROUP: dict[str, str] = {
-    "position": "pose", "orientation": "pose",
-    "linear_velocity": "velocity", "angular_velocity": "velocity",
-    "linear_acceleration": "acceleration", "angular_acceleration": "acceleration",
-}
 # SI -> display: (factor, unit)
 UNITS: dict[str, tuple[float, str]] = {
     "position": (1000.0, "mm"),
@@ -269,14 +256,14 @@ def load_trial(directory: str | Path, name: str | None = None) -> TrialData:
             continue
         comps = _mapping(raw[var], path, f"nmae_percent.{var}")
         nmae[var] = {c: _number(comps.get(c), path, f"nmae_percent.{var}.{c}")
-                     for c in COMPONENTS}
+                     for c in METRICS}
     if not nmae:
         raise InputFormatError("no known variable", path=path, field="nmae_percent",
                                expected="keys among " + ", ".join(VARIABLES))
     goals_raw = _mapping(data.get("goals_percent") or {}, path, "goals_percent")
     group_goal = {g: _number(goals_raw.get(g, d), path, f"goals_percent.{g}")
-                  for g, d in DEFAULT_GOALS.items()}
-    goals = {var: group_goal[GROUP[var]] for var in nmae}
+                  for g, d in GOALS_PERCENT.items()}
+    goals = {var: group_goal[GOAL_OF[var]] for var in nmae}
     pass_raw = _mapping(data.get("pass") or {}, path, "pass")
     passed: dict[str, bool | None] = {}
     for var in nmae:
@@ -676,11 +663,11 @@ def _tempo_html(tempo: Any, calibration: Any) -> str:
 
 
 def _nmae_table_html(trial: TrialData) -> str:
-    head = "".join(f"<th>{html.escape(_LABELS[c])}</th>" for c in COMPONENTS)
+    head = "".join(f"<th>{html.escape(_LABELS[c])}</th>" for c in METRICS)
     rows = []
     for var in trial.variables:
         goal = trial.goals[var]
-        cells = "".join(_nmae_cell(trial.nmae[var][c], goal) for c in COMPONENTS)
+        cells = "".join(_nmae_cell(trial.nmae[var][c], goal) for c in METRICS)
         rows.append(f"<tr><td class=\"name\">{_title(var)}</td>{cells}<td>{_fmt(goal, 0)}</td>"
                     f"{_pass_cell(trial.passed[var])}</tr>")
     return ("<table><tr><th class=\"name\">nMAE (%)</th>" + head + "<th>goal (%)</th>"
@@ -905,7 +892,7 @@ def summary_table(trials: Sequence[TrialData]) -> pd.DataFrame:
             tr.verification.get("alignment"), dict) else {}
         for var in tr.variables:
             factor, unit = UNITS[var]
-            for comp in COMPONENTS:
+            for comp in METRICS:
                 value = tr.nmae[var][comp]
                 span_key = comp if comp in AXES else "magnitude"
                 span = tr.spans[var][span_key]
@@ -998,7 +985,7 @@ def _nmae_boxplots(df: pd.DataFrame, path: Path) -> Path:
         ax = axs[i // 2, i % 2]
         sub = df[df["variable"] == var]
         if len(sub):
-            _grouped_boxes(ax, COMPONENTS, acts, lambda c, a, sub=sub: sub.loc[
+            _grouped_boxes(ax, METRICS, acts, lambda c, a, sub=sub: sub.loc[
                 (sub["axis"] == c) & (sub["activity"] == a), "nmae_percent"])
             goal = float(sub["goal_percent"].iloc[0])
             title = _title(var)
@@ -1099,13 +1086,13 @@ def _library_stats(df: pd.DataFrame) -> dict[str, Any]:
                                         "nmae_percent"]),
                          "span_median": _stats(a.loc[(a["variable"] == var)
                                                      & (a["axis"] == comp), "span"])["median"]}
-                  for comp in COMPONENTS}
+                  for comp in METRICS}
             for var in VARIABLES if (a["variable"] == var).any()}
     return out
 
 
 def _library_table_html(df: pd.DataFrame) -> str:
-    head = "".join(f"<th>{html.escape(_LABELS[c])}</th>" for c in COMPONENTS)
+    head = "".join(f"<th>{html.escape(_LABELS[c])}</th>" for c in METRICS)
     rows = []
     for act in _activities(df):
         a = df[df["activity"] == act]
@@ -1115,7 +1102,7 @@ def _library_table_html(df: pd.DataFrame) -> str:
                 continue
             goal = float(sub["goal_percent"].iloc[0])
             cells = ""
-            for comp in COMPONENTS:
+            for comp in METRICS:
                 s = _stats(sub.loc[sub["axis"] == comp, "nmae_percent"])
                 cls = ("na" if not math.isfinite(s["median"]) else
                        "ok" if not math.isfinite(goal) or s["median"] <= goal else "bad")
@@ -1139,7 +1126,7 @@ def _trials_html(trials: Sequence[TrialData], links: Mapping[str, str]) -> str:
             name = f"<a href=\"{html.escape(links[tr.name])}\">{name}</a>"
         verdicts = list(tr.passed.values())
         overall = None if (not verdicts or None in verdicts) else all(verdicts)
-        worst = max((tr.nmae[v][c] - tr.goals[v] for v in tr.variables for c in COMPONENTS
+        worst = max((tr.nmae[v][c] - tr.goals[v] for v in tr.variables for c in METRICS
                      if math.isfinite(tr.nmae[v][c])), default=math.nan)
         al = tr.verification.get("alignment") if isinstance(
             tr.verification.get("alignment"), dict) else {}

@@ -18,16 +18,15 @@ from PIL import Image
 from humrep_lab import cli
 from humrep_lab.errors import InputFormatError
 from humrep_lab.verify import report_cli
+from humrep_lab.verify.metrics import METRICS
 from humrep_lab.verify.report import (
-    AXES,
-    COMPONENTS,
     KINETIC_QUANTITIES,
-    VARIABLES,
     find_verification_dirs,
     library_report,
     load_trial,
     trial_report,
 )
+from humrep_lab.verify.signals import AXES, VARIABLES
 
 RATE = 100.0
 DURATION = 2.0
@@ -40,7 +39,7 @@ AXIS_SCALE = {"ML": 1.0, "AP": 0.5, "IS": 0.25}
 
 def nmae_values(base: float) -> dict[str, dict[str, float]]:
     """Distinct, recognisable nMAE numbers: base + 0.1·variable + 0.01·component (2 decimals)."""
-    return {var: {c: round(base + 0.1 * i + 0.01 * j, 2) for j, c in enumerate(COMPONENTS)}
+    return {var: {c: round(base + 0.1 * i + 0.01 * j, 2) for j, c in enumerate(METRICS)}
             for i, var in enumerate(VARIABLES)}
 
 
@@ -170,7 +169,7 @@ def test_trial_html_has_the_table_values_and_is_self_contained(library: dict[str
         c = parse(page)
         texts = [t for t, _ in c.cells]
         for var in VARIABLES:
-            for comp in COMPONENTS:
+            for comp in METRICS:
                 assert f"{data['nmae_percent'][var][comp]:.2f}" in texts, (name, var, comp)
         assert f"{data['alignment']['offset_s']:.4f}" in texts
         assert f"{data['alignment']['rate']:.4f}" in texts
@@ -242,13 +241,13 @@ def test_library_boxplots_and_summary_rows(library: dict[str, Any]) -> None:
                 "kinetics_span_boxplots"):
         assert_png(out / f"{png}.png")
     csv = pd.read_csv(out / "summary.csv")
-    assert len(csv) == 3 * len(VARIABLES) * len(COMPONENTS)
+    assert len(csv) == 3 * len(VARIABLES) * len(METRICS)
     assert not csv.duplicated(["trial", "variable", "axis"]).any()
     pq = pd.read_parquet(out / "summary.parquet")
     assert len(pq) == len(csv)
     for name, data in library["inputs"].items():
         for var in VARIABLES:
-            for comp in COMPONENTS:
+            for comp in METRICS:
                 row = csv[(csv["trial"] == name) & (csv["variable"] == var)
                           & (csv["axis"] == comp)]
                 assert row["nmae_percent"].item() == data["nmae_percent"][var][comp]
