@@ -161,27 +161,17 @@ def _create_temp(path: Path, suffix: str) -> tuple[int, str]:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | Path, mode: str = "w", **open_kwargs: object) -> Iterator[IO]:
-    """Open a temporary file for writing that replaces ``path`` only if the block succeeds.
-
-    >>> import tempfile, pathlib
-    >>> d = pathlib.Path(tempfile.mkdtemp())
-    >>> with atomic_write(d / "a.txt") as f:
-    ...     _ = f.write("hello")
-    >>> (d / "a.txt").read_text()
-    'hello'
-    """
-    path = Path(path)
+def _replacing(path: Path, suffix: str) -> Iterator[tuple[int, str]]:
+    """A new temporary file beside ``path`` (descriptor, name) for the block to fill: renamed
+    to ``path`` when the block succeeds, removed otherwise; an error of the place (no space,
+    no permission, ...) is raised as an :class:`OutputError` naming ``path``."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = _create_temp(path, ".tmp")
+        fd, tmp = _create_temp(path, suffix)
     except OSError as exc:
         raise _output_error(path, exc) from exc
     try:
-        with os.fdopen(fd, mode, **open_kwargs) as f:  # type: ignore[call-overload]
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
+        yield fd, tmp
         os.replace(tmp, path)
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
@@ -192,25 +182,31 @@ def atomic_write(path: str | Path, mode: str = "w", **open_kwargs: object) -> It
 
 
 @contextlib.contextmanager
+def atomic_write(path: str | Path, mode: str = "w", **open_kwargs: object) -> Iterator[IO]:
+    """Open a temporary file for writing that replaces ``path`` only if the block succeeds.
+
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> with atomic_write(d / "a.txt") as f:
+    ...     _ = f.write("hello")
+    >>> (d / "a.txt").read_text()
+    'hello'
+    """
+    with _replacing(Path(path), ".tmp") as (fd, _), \
+            os.fdopen(fd, mode, **open_kwargs) as f:  # type: ignore[call-overload]
+        yield f
+        f.flush()
+        os.fsync(f.fileno())
+
+
+@contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """A temporary path to hand to a library writer (e.g. ``DataFrame.to_parquet``); it is
     renamed to ``path`` when the block succeeds and removed otherwise."""
     path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = _create_temp(path, path.suffix)
-    except OSError as exc:
-        raise _output_error(path, exc) from exc
-    os.close(fd)
-    try:
+    with _replacing(path, path.suffix) as (fd, tmp):
+        os.close(fd)
         yield Path(tmp)
-        os.replace(tmp, path)
-    except BaseException as exc:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        if isinstance(exc, OSError) and exc.errno in _PLACE_ERRNOS:
-            raise _output_error(path, exc) from exc
-        raise
 
 
 def json_safe(value: Any) -> Any:
