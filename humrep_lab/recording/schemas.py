@@ -192,6 +192,7 @@ def _proto_classes() -> dict[str, type[Message]]:
 
 
 PROTO_CLASSES = _proto_classes()
+
 # what each Foxglove schema is, and what our added fields (>= 100) mean
 PROTO_DOCS = {
     "foxglove.PoseInFrame": "a rigid body's pose T_OT_body (m); frame_number, t_device_s "
