@@ -201,7 +201,7 @@ def _library(args: argparse.Namespace) -> int:
     notify_if_compiling()
     prep = Preparation(window=args.window, start_s=args.start, end_s=args.end,
                        despike=args.despike, remove_progression=args.remove_progression,
-                       rate_hz=args.rate)
+                       rate_hz=args.rate, to_right=args.to_right)
     report = map_library(Path(args.trials), Path(args.out), n_toolframes=args.toolframes,
                          jobs=args.jobs, side=args.side, prep=prep, cell_path=args.cell)
     s = report["summary"]
@@ -271,7 +271,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     lm.add_argument("--despike", action="store_true", help="repair glitches first")
     lm.add_argument("--remove-progression", action="store_true",
                     help="remove the forward progression (overground running)")
-    lm.add_argument("--rate", type=float, default=None, metavar="HZ", help="resample to HZ")
+    lm.add_argument("--rate", type=float, default=None, metavar="HZ",
+                    help="resample to HZ (default: the trial's own rate)")
+    lm.add_argument("--to-right", action="store_true",
+                    help="mirror left arms into the right-arm convention (sagittal plane "
+                         "from the thorax) so that axial rotation and torsion keep their "
+                         "meaning across the library (default: off; a library pooling "
+                         "unmirrored left and right arms warns)")
     lm.add_argument("--cell", metavar="CELL.toml", default=None, help="the robot cell")
     lm.set_defaults(func=_library)
 

@@ -14,7 +14,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +50,9 @@ def find_trials(folder: Path) -> list[Path]:
 class Preparation:
     """What is done to each trial before mapping (the ``motion convert`` steps): the activity
     window (``window``) or an explicit ``start_s``/``end_s``, glitch repair, progression
-    removal, resampling. Nothing by default."""
+    removal, resampling, and ``to_right``: left arms mirrored into the right-arm convention
+    (``motion convert --to-right``) so that axial rotation and torsion mean the same in every
+    trial of the library. Nothing by default."""
 
     window: bool = False
     start_s: float | None = None
@@ -58,10 +60,12 @@ class Preparation:
     despike: bool = False
     remove_progression: bool = False
     rate_hz: float | None = None
+    to_right: bool = False
 
     @property
     def active(self) -> bool:
-        return self != Preparation()
+        """Whether ``prepare`` has anything to do (mirroring is done before it)."""
+        return replace(self, to_right=False) != Preparation()
 
 
 def unique_names(paths: list[Path], root: Path) -> dict[Path, str]:
@@ -98,6 +102,12 @@ def _map_one(path: str, out_dir: str, n_toolframes: int, side: str | None,
     prep = prep or Preparation()
     try:
         traj = read_trajectory(p, side=side)  # type: ignore[arg-type]
+        arm = traj.side
+        mirrored = prep.to_right and arm == "left"
+        if mirrored:
+            from humrep_lab.motion.mirror import MIRROR_OPERATION, mirror_to_right
+
+            traj = mirror_to_right(traj)
         provenance = None
         if prep.active:
             from humrep_lab.motion.prepare import ConvertSettings, prepare
@@ -108,6 +118,9 @@ def _map_one(path: str, out_dir: str, n_toolframes: int, side: str | None,
             traj, provenance = prepare(traj, ConvertSettings(
                 start_s=start, end_s=prep.end_s, rate_hz=prep.rate_hz, despike=prep.despike,
                 remove_progression=prep.remove_progression))
+        if mirrored:
+            provenance = provenance or {"operations": []}
+            provenance["operations"].insert(0, dict(MIRROR_OPERATION))
         check_trial(traj, p)
         vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default,
                                         n_rotations=n_toolframes // 3))
@@ -120,12 +133,22 @@ def _map_one(path: str, out_dir: str, n_toolframes: int, side: str | None,
                                extra={"preparation": provenance})
     except HumrepError as exc:
         return {"file": path, "error": str(exc)}
-    return {"file": path, "name": name or trial_name(p), "labels": list(vt.labels),
+    return {"file": path, "name": name or trial_name(p), "side": arm, "mirrored": mirrored,
+            "labels": list(vt.labels),
             "utilisation": [x.max_utilisation if x.feasible else None for x in sweep.results],
             "feasible": [bool(x.feasible) for x in sweep.results],
             "best": report["toolframe_index"], "best_utilisation": report["max_vel_utilisation"],
             "min_slowdown": report["min_slowdown"], "reasons": report["reasons"],
             "seconds": sum(x.seconds for x in sweep.results)}
+
+
+def arm_sides(rows: list[dict]) -> dict[str, int]:
+    """How many mapped trials are of each arm, as mapped: ``right`` (right arms and mirrored
+    left arms), ``left_unmirrored``, and ``mirrored`` (of the right ones). Trials of unknown
+    side count as right (the readers' default)."""
+    mirrored = sum(bool(r.get("mirrored")) for r in rows)
+    left = sum(r.get("side") == "left" and not r.get("mirrored") for r in rows)
+    return {"right": len(rows) - left, "left_unmirrored": left, "mirrored": mirrored}
 
 
 def recommend(feasible: np.ndarray, exact_up_to: int = 3) -> tuple[list[int], int]:
@@ -205,6 +228,11 @@ def map_library(trials_dir: Path, out_dir: Path, *, n_toolframes: int = 36, jobs
                           columns=[f"tf{k}" for k in range(len(labels))])
     with atomic_path(out_dir / "feasibility.csv") as tmp:
         matrix.to_csv(tmp, index_label="trial")
+    sides = arm_sides(ok)
+    if sides["left_unmirrored"] and sides["right"]:
+        print(f"warning: {sides['left_unmirrored']} left-arm and {sides['right']} right-arm "
+              "trials pooled: axial rotation and torsion have opposite signs between them "
+              "(--to-right mirrors the left arms)", file=sys.stderr, flush=True)
     summary = {"trials": len(trials), "mapped": len(ok), "errors": len(rows) - len(ok),
                "toolframes": len(labels), "jobs": jobs, "seconds": round(wall, 3),
                "feasible_trials": int(feas.any(axis=1).sum()) if ok else 0,
@@ -215,7 +243,9 @@ def map_library(trials_dir: Path, out_dir: Path, *, n_toolframes: int = 36, jobs
         "recommended": [{"toolframe_index": k, "label": labels[k],
                          "trials": [r["name"] for r, f in zip(ok, feas[:, k], strict=True) if f]}
                         for k in chosen],
-        "trials": [{key: r.get(key) for key in ("file", "name", "best", "best_utilisation",
+        "sides": sides,
+        "trials": [{key: r.get(key) for key in ("file", "name", "side", "mirrored", "best",
+                                                "best_utilisation",
                                                 "min_slowdown", "reasons", "error")}
                    | ({"feasible_toolframes": [k for k, f in enumerate(r["feasible"]) if f]}
                       if "feasible" in r else {})

@@ -176,15 +176,13 @@ def _convert(args: argparse.Namespace) -> int:
     check_plausible(traj, args.file)
     mirrored = args.to_right and traj.side == "left"
     if mirrored:
-        from humrep_lab.motion.mirror import mirror_to_right
+        from humrep_lab.motion.mirror import MIRROR_OPERATION, mirror_to_right
 
         traj = mirror_to_right(traj)
     provenance: dict[str, Any]
     traj, provenance = prepare(traj, settings)
     if mirrored:
-        provenance["operations"].insert(0, {
-            "op": "mirror_to_right", "plane": "sagittal, from the thorax",
-            "note": "left arm mirrored: axial rotation and torsion have the right-arm sign"})
+        provenance["operations"].insert(0, dict(MIRROR_OPERATION))
     provenance["input"] = str(args.file)
     where = _write(traj, out, provenance)
     steps = " -> ".join(op["op"] + (f" (skipped: {op['skipped']})" if "skipped" in op else "")

@@ -48,6 +48,12 @@ def sagittal_plane(traj: Trajectory) -> tuple[Array, Array]:
     return T[ok, :3, 3].mean(axis=0), n / norm
 
 
+MIRROR_OPERATION = {"op": "mirror_to_right", "plane": "sagittal, from the thorax",
+                    "note": "left arm mirrored: axial rotation and torsion have the right-arm "
+                            "sign"}
+"""How a mirrored trial's provenance records the mirroring (first of its operations)."""
+
+
 def mirror_to_right(traj: Trajectory, *, normal: ArrayLike | None = None,
                     point: ArrayLike | None = None) -> Trajectory:
     """A left-arm trial as the right arm of the mirrored subject (module docstring); a right
