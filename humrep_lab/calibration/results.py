@@ -130,7 +130,7 @@ def write_humerus_result(out_dir: str | Path, res, report: dict) -> None:
 def digitize_humerus_live(tracker, out_dir: str | Path, *, T_EE_HS, cov_T_EE_HS=None,
                           tip_offset_m, settings=None, collect_settings=None,
                           tracker_settings=None, on_status=None, on_prompt=None,
-                          frames: str | None = None):
+                          frames: str | None = None, probe: dict | None = None):
     """Guided live digitizing → ``points.csv``, ``humerus.json``, ``toolframe.csv``; returns
     (:class:`~humrep_lab.calibration.humerus.HumerusCalibration`, report).
 
@@ -142,7 +142,9 @@ def digitize_humerus_live(tracker, out_dir: str | Path, *, T_EE_HS, cov_T_EE_HS=
     (``collect_settings`` names them), calling ``on_status(list of LandmarkStatus)`` after each
     point; ``on_prompt("done")`` ends. ``tracker`` must be started unless ``tracker_settings``
     is given (then it is configured, started and stopped here). ``T_EE_HS`` (4, 4) and
-    ``cov_T_EE_HS`` (6, 6) come from the frames calibration (``frames``: its file, recorded).
+    ``cov_T_EE_HS`` (6, 6) come from the frames calibration (``frames``: its file, recorded);
+    ``tip_offset_m`` (3,) m from the probe's pivot calibration (``probe``: what of it to record,
+    :func:`humrep_lab.calibration.probe.probe_summary`).
     Raises :class:`CalibrationError` when a landmark has too few points; a result outside the
     anatomical ranges comes back with ``accepted=False``.
     """
@@ -182,5 +184,8 @@ def digitize_humerus_live(tracker, out_dir: str | Path, *, T_EE_HS, cov_T_EE_HS=
                             cov_T_EE_HS=cov_T_EE_HS, settings=s)
     report = humerus_report(res, pts_path, {k: len(v) for k, v in pts.items()}, frames=frames)
     report["inputs"]["live"] = True
+    report["inputs"]["tip_offset_m"] = np.asarray(tip_offset_m, dtype=float)
+    if probe is not None:
+        report["inputs"]["probe"] = probe
     write_humerus_result(out, res, report)
     return res, report

@@ -6,8 +6,9 @@ controller's true joints through its scene's ``T_R_OT`` and ``T_EE_HS``), connec
 FANUC driver (:class:`instruments.fanuc.client.FanucController`) and hands out the tracker's
 collection settings (the scene's rigid bodies, what the lab's ``.rig`` files would say).
 :func:`calibrate_frames_sim` and :func:`digitize_humerus_sim` then run the very functions the
-session engine runs on the real lab (:func:`results.calibrate_frames_live`,
-:func:`results.digitize_humerus_live`) and only afterwards, outside the estimators, compare the
+session engine runs on the real lab (:func:`results.calibrate_frames_live`, the probe's pivot
+:func:`probe.pivot_probe_live`, :func:`results.digitize_humerus_live` with the pivot's tip
+estimate) and only afterwards, outside the estimators, compare the
 results with the simulator's truth (``truth_error_mm``/``truth_error_deg``) and write that
 truth beside them (``sim_truth.json``).
 """
@@ -104,29 +105,45 @@ def calibrate_frames_sim(out_dir: str | Path, *, plan_settings=None, frame_setti
 
 def digitize_humerus_sim(out_dir: str | Path, *, T_EE_HS=None, cov_T_EE_HS=None,
                          noise_m: float = 1e-4, seed: int = 0, settings=None,
-                         on_status=None, frames: str | None = None) -> tuple[Any, dict]:
-    """Live digitizing (:func:`results.digitize_humerus_live`) against the simulated tracker:
-    the simulated operator strokes the head and touches the epicondyles of the scene's true
-    humerus on the flange (robot at rest), prompted landmark by landmark. ``T_EE_HS`` (and
-    its covariance): the frames calibration's, for the tool frame ``T_EE_H`` (none without).
-    Errors against the true humerus frame are added afterwards (``truth_error_mm``/``deg`` of
-    ``T_HS_H``, and ``truth_error_T_EE_H_mm_deg`` when there is a tool frame)."""
+                         on_status=None, frames: str | None = None, scene=None,
+                         pivot_settings=None) -> tuple[Any, dict]:
+    """The probe's pivot calibration, then live digitizing with its tip estimate, against the
+    simulated tracker, as in the lab: the simulated operator swivels the probe in the divot
+    (:func:`probe.pivot_probe_live` → ``probe.json``; refused above its threshold), then
+    strokes the head and touches the epicondyles of the scene's true humerus on the flange
+    (robot at rest), prompted landmark by landmark (:func:`results.digitize_humerus_live`).
+    ``T_EE_HS`` (and its covariance): the frames calibration's, for the tool frame ``T_EE_H``
+    (none without). ``scene``: the simulated tracker's (default :func:`operator_scene`; e.g. a
+    bent probe). Errors against the truth are added afterwards (``truth_error_mm``/``deg`` of
+    ``T_HS_H``, ``truth_error_T_EE_H_mm_deg`` when there is a tool frame, and
+    ``probe_truth_error_mm`` of the tip)."""
     from humrep_lab.calibration.frames import frame_errors
-    from humrep_lab.calibration.humerus import CollectSettings
+    from humrep_lab.calibration.humerus import CalibrationError, CollectSettings
     from humrep_lab.calibration.plan import PlanSettings
+    from humrep_lab.calibration.probe import pivot_probe_live, probe_summary
     from humrep_lab.calibration.results import digitize_humerus_live
     from humrep_lab.calibration.run import move_to
 
     out = Path(out_dir)
-    with open_sim_lab(noise_m=noise_m, seed=seed) as s:
-        scene = s.tracker.truth.scene
+    with open_sim_lab(noise_m=noise_m, seed=seed, scene=scene) as s:
+        operator = s.tracker.scene.operator          # the simulated human, prompted
+        piv, probe_doc = pivot_probe_live(s.tracker, out, settings=pivot_settings,
+                                          tracker_settings=s.tracker_settings,
+                                          on_prompt=operator.go,
+                                          source={"lab": "simulated", "seed": seed})
+        if not piv.passed:
+            raise CalibrationError(f"{out / 'probe.json'}: probe pivot refused: {piv.reason}")
         move_to(s.controller, np.radians(PlanSettings().home_deg), out, name="HUMREP_DIG",
                 confirm=True)            # the hemisphere and the bone facing the camera
         res, report = digitize_humerus_live(
             s.tracker, out, T_EE_HS=T_EE_HS, cov_T_EE_HS=cov_T_EE_HS,
-            tip_offset_m=scene.tip_probe_m, settings=settings, on_status=on_status,
-            on_prompt=scene.operator.go, tracker_settings=s.tracker_settings, frames=frames,
-            collect_settings=CollectSettings(timeout_s=60.0))
+            tip_offset_m=piv.tip_probe_m, settings=settings, on_status=on_status,
+            on_prompt=operator.go, tracker_settings=s.tracker_settings, frames=frames,
+            collect_settings=CollectSettings(timeout_s=60.0),
+            probe=probe_summary(out / "probe.json", probe_doc))
+        scene = s.tracker.truth.scene                # the truth, only now
+    report["probe_truth_error_mm"] = float(np.linalg.norm(piv.tip_probe_m
+                                                          - scene.tip_probe_m)) * 1e3
     bone = scene.humerus
     e = frame_errors(res.T_HS_H, bone.T_HS_H)
     report["truth_error_mm"] = e[0] * 1e3
@@ -137,6 +154,7 @@ def digitize_humerus_sim(out_dir: str | Path, *, T_EE_HS=None, cov_T_EE_HS=None,
     report["simulator"] = {"noise_rms_m": noise_m, "seed": seed}
     write_json(out / "humerus.json", report)
     write_json(out / "sim_truth.json", {"T_HS_H": bone.T_HS_H, "T_EE_HS": scene.T_EE_HS,
+                                        "tip_probe_m": scene.tip_probe_m,
                                         "head_radius_m": bone.head_radius_m,
                                         "EM_H_m": bone.EM_H, "EL_H_m": bone.EL_H,
                                         "note": TRUTH_NOTE})

@@ -38,6 +38,7 @@ def open_instruments(*, sim: bool, host: str | None, seed: int = 2020,
 
     if sim:
         from instruments.fanuc.plant import draw_plant
+        from instruments.optotrak.interface import TrackerSettings
         from instruments.optotrak.sim import default_T_EE_HS, lab_tracker_factory, operator_scene
         from instruments.optotrak.trigger import SerialTriggerBox
         from instruments.simlab import SimLab, SimLabSettings
@@ -53,8 +54,12 @@ def open_instruments(*, sim: bool, host: str | None, seed: int = 2020,
         except BaseException:
             lab.close()
             raise
+        # what the simulated lab's .rig files say (a rig defines its body's frame); the
+        # plant's constants and the scene's truth stay with the simulators
+        rigs = TrackerSettings(n_markers=scene.n_markers, rigid_bodies=scene.definitions())
         return Instruments(controller=ctrl, tracker=lab.tracker, trigger=trigger,
-                           extra={"lab": lab, "plant": plant})
+                           extra={"lab": lab, "sim_operator": scene.operator,
+                                  "tracker_settings": rigs})
     return _open_real_lab(host, lab_settings)
 
 
@@ -147,17 +152,10 @@ class CaptureMonitor:
 
 
 def _tracker_settings(instr: Instruments, rate_hz: float = CAPTURE_RATE_HZ):
-    """The tracker's collection settings at ``rate_hz``: the simulated scene's bodies, or the
-    lab's rigid bodies (``.rig`` files of the lab settings)."""
+    """The tracker's collection settings at ``rate_hz``: the lab's rigid bodies (``.rig``
+    files of the lab settings; in the simulated lab, its bodies' definitions)."""
     import dataclasses
 
-    from instruments.optotrak.interface import TrackerSettings
-
-    lab = instr.extra.get("lab")
-    if lab is not None:
-        scene = lab.tracker.scene
-        return TrackerSettings(n_markers=scene.n_markers, frame_rate_hz=float(rate_hz),
-                               rigid_bodies=scene.definitions())
     return dataclasses.replace(instr.extra["tracker_settings"], frame_rate_hz=float(rate_hz))
 
 
@@ -321,6 +319,52 @@ def calibrate_frames_step(ctx: StepContext) -> StepOutcome:
                         "hemisphere_toolframe": "hemisphere_toolframe.csv"}, summary)
 
 
+def _operator(ctx: StepContext, task: str, text: str) -> None:
+    """Tell the operator what to do now (the TUI shows it); in the simulated lab the simulated
+    operator does it (``pivot``, a landmark, ``done``)."""
+    ctx.message(text)
+    op = ctx.instruments.extra.get("sim_operator")
+    if op is not None:
+        op.go(task)
+
+
+def pivot_probe_step(ctx: StepContext) -> StepOutcome:
+    """Pivot-calibrate the digitizing probe: the operator rests its tip in the divot and, once
+    confirmed, swivels it about two axes for ``seconds`` while the tracker records; the tip
+    offset (``probe.json``, with its residual) is what the digitizing uses. Refused (the step
+    fails, with the reason) above ``threshold_m`` RMS, below ``min_span_deg`` or about one axis
+    (``[settings.pivot_probe]``: :class:`~humrep_lab.calibration.probe.PivotSettings`). In the
+    simulated lab the simulator's true tip is used only to report ``truth_error_mm``."""
+    from humrep_lab.calibration.probe import PivotSettings, pivot_probe_live
+    from humrep_lab.fileio import write_json
+
+    s = PivotSettings.from_mapping(ctx.settings, "settings.pivot_probe")
+    lab = ctx.instruments.extra.get("lab")
+    instruction = (f"pivot the probe: tip in the divot, then swivel it about two axes "
+                   f"(±20-30°) for {s.seconds:g} s")
+    ctx.message(instruction)
+    ctx.require_consent(f"{ctx.spec.name}: {instruction}. Probe tip in the divot?")
+
+    def prompt(task: str) -> None:
+        _operator(ctx, task, "pivot: swivel the probe now" if task == "pivot"
+                  else "pivot: done, put the probe down")
+
+    r, report = pivot_probe_live(ctx.instruments.tracker, ctx.dir, settings=s,
+                                 tracker_settings=_tracker_settings(ctx.instruments),
+                                 on_prompt=prompt, check_abort=ctx.check_abort,
+                                 source={"lab": "simulated" if lab is not None else "real"})
+    summary = {"passed": r.passed, "rms_mm": report["rms_mm"], "max_mm": report["max_mm"],
+               "n_poses": r.n_poses, "rotation_span_deg": r.rotation_span_deg,
+               "tip_probe_mm": (r.tip_probe_m * 1e3).tolist()}
+    if lab is not None:   # against the simulator's true tip, after the estimate is made
+        err = float(np.linalg.norm(r.tip_probe_m - lab.tracker.truth.scene.tip_probe_m))
+        summary["truth_error_mm"] = err * 1e3
+        write_json(ctx.dir / "truth_error.json", {"tip_truth_error_mm": err * 1e3})
+    if not r.passed:
+        raise StepFailed("probe pivot refused: " + r.reason)
+    return StepOutcome({"probe": "probe.json", "frames": "pivot_frames.parquet"}, summary)
+
+
 def _frames_of(ctx: StepContext) -> dict[str, np.ndarray]:
     doc = json.loads(ctx.output("calibrate_frames", "frames", trial_level=False).read_text())
     return {k: np.asarray(doc[k], dtype=float) for k in ("T_R_OT", "T_EE_HS")}
@@ -346,39 +390,43 @@ def simulated_bone(T_EE_HS: np.ndarray):
 def digitize_humerus_step(ctx: StepContext) -> StepOutcome:
     """Digitize the humeral head and epicondyles with the probe at a pose facing the tracker
     (live, from the tracker's frames; the operator is prompted landmark by landmark), fit the GH
-    centre and the ISB humerus frame, T_EE_H = T_EE_HS · T_HS_H. In the simulated lab the
-    simulated operator strokes and touches the simulator's bone when prompted; its truth is
-    used only to report ``truth_error_*`` afterwards."""
+    centre and the ISB humerus frame, T_EE_H = T_EE_HS · T_HS_H. The probe's tip offset is the
+    estimate of the session's ``pivot_probe`` step (recorded in ``humerus.json``). In the
+    simulated lab the simulated operator strokes and touches the simulator's bone when
+    prompted; its truth is used only to report ``truth_error_*`` afterwards."""
     from humrep_lab.calibration.frames import frame_errors
     from humrep_lab.calibration.plan import PlanSettings
+    from humrep_lab.calibration.probe import probe_summary, read_probe
     from humrep_lab.calibration.results import digitize_humerus_live
     from humrep_lab.calibration.run import move_to
     from humrep_lab.fileio import write_json
 
     instr = ctx.instruments
     lab = instr.extra.get("lab")
-    if not ctx.has_step("calibrate_frames"):
-        raise InputFormatError("digitizing needs the frame calibration (T_EE_HS) before it",
-                               field="protocol.session_steps")
+    for kind, what in (("pivot_probe", "the probe's pivot calibration (its tip offset)"),
+                       ("calibrate_frames", "the frame calibration (T_EE_HS)")):
+        if not ctx.has_step(kind):
+            raise InputFormatError(f"digitizing needs {what} before it",
+                                   field="protocol.session_steps",
+                                   expected=f"a {kind!r} step before 'digitize_humerus'")
     frames = _frames_of(ctx)
+    probe_path = ctx.output("pivot_probe", "probe", trial_level=False)
+    tip, probe_doc = read_probe(probe_path)
     move_to(instr.controller, np.radians(PlanSettings().home_deg), ctx.dir,
             name="HUMREP_DIGITIZE", confirm=True)          # consent was asked for this step
-    if lab is None:
-        raise InputFormatError("live digitizing at the robot needs the probe's tip offset from "
-                               "`humrep tracker pivot`; digitize with `humrep calibrate "
-                               "humerus` for now", field="protocol.session_steps")
-    scene = lab.tracker.scene
 
     def prompt(landmark: str) -> None:
-        ctx.message(f"digitize: {landmark}")
-        scene.operator.go(landmark)
+        _operator(ctx, landmark, f"digitize: {landmark}")
 
     res, _ = digitize_humerus_live(
-        instr.tracker, ctx.dir, T_EE_HS=frames["T_EE_HS"], tip_offset_m=scene.tip_probe_m,
-        tracker_settings=_tracker_settings(instr), on_prompt=prompt)
-    e = frame_errors(res.T_HS_H, scene.humerus.T_HS_H)   # the simulator's truth, afterwards
-    truth = {"truth_error_mm": e[0] * 1e3, "truth_error_deg": float(np.degrees(e[1]))}
-    write_json(ctx.dir / "truth_error.json", truth)
+        instr.tracker, ctx.dir, T_EE_HS=frames["T_EE_HS"], tip_offset_m=tip,
+        tracker_settings=_tracker_settings(instr), on_prompt=prompt,
+        probe=probe_summary(probe_path.relative_to(ctx.store.root), probe_doc))
+    truth = {}
+    if lab is not None:   # the simulator's truth, afterwards
+        e = frame_errors(res.T_HS_H, lab.tracker.truth.scene.humerus.T_HS_H)
+        truth = {"truth_error_mm": e[0] * 1e3, "truth_error_deg": float(np.degrees(e[1]))}
+        write_json(ctx.dir / "truth_error.json", truth)
     if res.T_EE_H is None or not res.accepted:
         raise StepFailed("humerus digitizing rejected: " + "; ".join(res.reasons))
     return StepOutcome({"humerus": "humerus.json", "toolframe": "toolframe.csv",
@@ -522,6 +570,7 @@ def refine_step(ctx: StepContext) -> StepOutcome:
                         "goals_met": goals_met(best.metrics), "all_pass": v["all_pass"]})
 
 
-HANDLERS = {"connect": connect_step, "calibrate_frames": calibrate_frames_step,
+HANDLERS = {"connect": connect_step, "pivot_probe": pivot_probe_step,
+            "calibrate_frames": calibrate_frames_step,
             "digitize_humerus": digitize_humerus_step, "upload": upload_step, "run": run_step,
             "refine": refine_step}

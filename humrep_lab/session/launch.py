@@ -13,8 +13,8 @@ from humrep_lab.session.protocol import Protocol, StepSpec
 from humrep_lab.session.store import SessionStore
 
 #: Step kinds that need instruments (the others run offline).
-LAB_KINDS = frozenset({"connect", "upload", "run", "calibrate_frames", "digitize_humerus",
-                       "refine"})
+LAB_KINDS = frozenset({"connect", "upload", "run", "pivot_probe", "calibrate_frames",
+                       "digitize_humerus", "refine"})
 
 
 @dataclass

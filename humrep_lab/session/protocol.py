@@ -10,7 +10,7 @@ dry run walked) without instruments. Format (every key but ``protocol.name`` opt
     robot_consent = "ask"       # "ask": the operator confirms each robot motion (TUI);
                                 # "granted": this protocol consents for headless runs
     repetitions = 1             # every trial's steps run this many times
-    session_steps = ["connect", "calibrate_frames", "digitize_humerus"]
+    session_steps = ["connect", "pivot_probe", "calibrate_frames", "digitize_humerus"]
     trial_steps = ["prepare", "map", "program", "upload", "run", "verify", "report"]
 
     [settings.map]              # per step kind, handed to that step as its settings
@@ -37,7 +37,7 @@ from typing import Any
 from humrep_lab.errors import InputFormatError
 
 #: Every step kind a protocol may name, in the order a session normally runs them.
-SESSION_KINDS = ("connect", "calibrate_frames", "digitize_humerus")
+SESSION_KINDS = ("connect", "pivot_probe", "calibrate_frames", "digitize_humerus")
 TRIAL_KINDS = ("prepare", "map", "program", "predict", "upload", "run", "verify", "refine",
                "report")
 #: Kinds that move the robot: the engine asks for consent before each.

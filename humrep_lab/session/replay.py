@@ -3,6 +3,7 @@ and report any difference from what was stored.
 
 Raw files and what is re-derived from them:
 
+* probe pivot: ``pivot_frames.parquet`` (the probe's poses) → its tip offset and residual;
 * frame calibration: ``capture.parquet`` (joints + tracked hemisphere per station) → the
   identification (T_R_OT, T_EE_HS) with the settings recorded in ``frames.json``;
 * humerus digitizing: ``points.csv`` (probe tips) → the GH centre and T_HS_H, T_EE_H;
@@ -60,6 +61,14 @@ def _frames(path: Path) -> dict[str, float]:
     res, _ = identify_capture(read_capture(path / "capture.parquet"), FrameSettings(**s))
     return {"T_R_OT": _rel(res.T_R_OT, stored["T_R_OT"]),
             "T_EE_HS": _rel(res.T_EE_HS, stored["T_EE_HS"])}
+
+
+def _pivot(path: Path) -> dict[str, float]:
+    from humrep_lab.calibration.probe import rederive_pivot
+
+    r, stored = rederive_pivot(path)
+    return {"tip_probe_m": _rel(r.tip_probe_m, stored["tip_probe_m"]),
+            "rms_mm": _rel(r.rms_m * 1e3, stored["rms_mm"])}
 
 
 def _humerus(path: Path, frames_dir: Path | None) -> dict[str, float]:
@@ -131,6 +140,8 @@ def replay_session(root: str | Path, out: str | Path, *, rtol: float = RTOL) -> 
         compared: dict[str, float] | None = None
         if spec.kind == "calibrate_frames":
             compared = _frames(path)
+        elif spec.kind == "pivot_probe":
+            compared = _pivot(path)
         elif spec.kind == "digitize_humerus":
             compared = _humerus(path, next((done[s.name] for s in steps
                                             if s.kind == "calibrate_frames"

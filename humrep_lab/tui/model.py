@@ -18,6 +18,9 @@ from humrep_lab.session.engine import Engine, EngineEvent, EngineState
 WHAT_TO_DO: dict[str, str] = {
     "connect": "Connect the controller and the tracker. Check both are powered and on the "
                "network; the status bar shows them once connected.",
+    "pivot_probe": "Pivot the probe: rest its tip in the divot, confirm, then swivel it about "
+                   "two axes (±20-30°) until the step ends. The tip offset and its residual "
+                   "are shown; above the threshold the pivot is refused (repeat it).",
     "calibrate_frames": "The robot runs the calibration motion while the tracker watches the "
                         "hemisphere. Keep the cell clear; the result shows the residual and "
                         "accept/reject.",

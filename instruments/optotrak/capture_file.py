@@ -94,3 +94,20 @@ def read_frames(path: str | Path) -> tuple[dict[str, np.ndarray], dict[str, Any]
         raise InputFormatError("not a tracker frames file", path=path, field="humrep.format",
                                expected=FORMAT)
     return {c: table.column(c).to_numpy() for c in table.column_names}, meta
+
+
+def body_poses(cols: Mapping[str, np.ndarray], body: str) -> np.ndarray:
+    """A rigid body's poses ``T_OT_body`` (N, 4, 4) back from a frames table's columns (NaN
+    where it was undetermined); the inverse of :func:`frames_columns` for one body."""
+    missing = [c for c in (*(f"{body}_{r}" for r in _R), f"{body}_px") if c not in cols]
+    if missing:
+        raise InputFormatError(f"no rigid body {body!r} in the frames table",
+                               field=missing[0], expected=f"{body}_r11 … {body}_pz columns")
+    n = len(cols[f"{body}_px"])
+    T = np.zeros((n, 4, 4))
+    for k, name in enumerate(_R):
+        T[:, k // 3, k % 3] = cols[f"{body}_{name}"]
+    for a, axis in enumerate("xyz"):
+        T[:, a, 3] = cols[f"{body}_p{axis}"]
+    T[:, 3, 3] = 1.0
+    return T

@@ -158,10 +158,9 @@ def _pivot(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from humrep_lab import __version__
+    from humrep_lab.calibration.probe import PivotSettings, probe_report, solve_pivot
     from humrep_lab.errors import InputFormatError
     from humrep_lab.fileio import write_json
-    from humrep_lab.geometry.pivot import pivot_calibration
 
     tracker, settings, source = _open(args)
     if args.probe not in {b.name for b in settings.rigid_bodies}:
@@ -174,15 +173,11 @@ def _pivot(args: argparse.Namespace) -> int:
         tracker.stop()
     finally:
         tracker.close()
+    ps = PivotSettings(probe=args.probe, seconds=args.seconds,
+                       threshold_m=args.threshold_mm * 1e-3)
     T = np.array([f.bodies[args.probe].T_OT_body for f in frames]).reshape(-1, 4, 4)
-    r = pivot_calibration(T, threshold_m=args.threshold_mm * 1e-3)
-    result = {"format": "humrep-probe", "humrep_lab_version": __version__,
-              "probe": args.probe, "tip_probe_m": r.tip_probe_m, "pivot_OT_m": r.pivot_m,
-              "rms_mm": r.rms_m * 1e3, "max_mm": r.max_m * 1e3, "n_poses": r.n_poses,
-              "rotation_span_deg": r.rotation_span_deg, "condition": r.condition,
-              "threshold_mm": args.threshold_mm, "passed": r.passed, "reason": r.reason,
-              "settings": {"seconds": args.seconds, "frame_rate_hz": args.rate, **source}}
-    write_json(args.out, result)
+    r = solve_pivot(T, ps)
+    write_json(args.out, probe_report(r, ps, T, source=source, frame_rate_hz=args.rate))
     print(json.dumps({"file": args.out, "passed": r.passed, "rms_mm": round(r.rms_m * 1e3, 4),
                       "n_poses": r.n_poses}))
     return 0 if r.passed else 1

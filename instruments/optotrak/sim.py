@@ -173,22 +173,33 @@ HEAD_POLE_H = np.array([-0.5, 0.0, math.sqrt(0.75)])
 """The head's articular pole in H (up and medial, right arm): the centre of what is stroked."""
 
 
-class SimOperator:
-    """The simulated operator's probe tip, in HS over lab time, doing what it is prompted to.
+#: Where the simulated operator's pivot divot is, in OT (m): a block 2.3 m in front of the camera.
+DIVOT_OT_M = (0.05, -0.1, -2.3)
 
-    :meth:`go` (``head``, ``medial``, ``lateral``; anything else puts the probe down) starts a
-    task at the lab time of the call. ``head``: the tip strokes the articular cap about
-    :data:`HEAD_POLE_H` (polar angle swinging 0..``cap_deg`` every ``sweep_s``, azimuth a turn
-    every ``turn_s``: about 50 mm/s at the rim). An epicondyle: touch for ``touch_s`` (each
-    touch a little off the landmark, ``touch_sigma_m`` per coordinate), lift ``lift_m`` away and
-    back in ``lift_s``, repeat. Before the first prompt the probe is out of view (NaN)."""
+
+class SimOperator:
+    """The simulated operator's probe, over lab time, doing what it is prompted to.
+
+    :meth:`go` (``pivot``, ``head``, ``medial``, ``lateral``; anything else puts the probe
+    down) starts a task at the lab time of the call. ``pivot``: the tip rests in the divot at
+    ``divot_OT_m`` while the probe swivels about two axes (:func:`pivoting_probe`, ±``pivot_deg``
+    over ``pivot_period_s``, markers toward the camera). ``head``: the tip strokes the
+    articular cap about :data:`HEAD_POLE_H` (polar angle swinging 0..``cap_deg`` every
+    ``sweep_s``, azimuth a turn every ``turn_s``: about 50 mm/s at the rim). An epicondyle:
+    touch for ``touch_s`` (each touch a little off the landmark, ``touch_sigma_m`` per
+    coordinate), lift ``lift_m`` away and back in ``lift_s``, repeat. Before the first prompt
+    the probe is out of view (NaN)."""
 
     def __init__(self, bone: SimHumerus, *, cap_deg: float = 60.0, sweep_s: float = 2.0,
                  turn_s: float = 2.7, touch_s: float = 0.6, lift_s: float = 0.4,
-                 lift_m: float = 0.015, touch_sigma_m: float = 2e-4, seed: int = 7) -> None:
+                 lift_m: float = 0.015, touch_sigma_m: float = 2e-4, seed: int = 7,
+                 divot_OT_m=DIVOT_OT_M, pivot_deg: float = 25.0,
+                 pivot_period_s: float = 6.0) -> None:
         self.bone = bone
         self.cap, self.sweep_s, self.turn_s = math.radians(cap_deg), sweep_s, turn_s
         self.touch_s, self.lift_s, self.lift_m = touch_s, lift_s, lift_m
+        self.divot_OT_m = np.asarray(divot_OT_m, float)
+        self.pivot_deg, self.pivot_period_s = pivot_deg, pivot_period_s
         self._offsets = np.random.default_rng(seed).normal(0.0, touch_sigma_m, (512, 3))
         self.clock: SimClock | None = None      # bound by the tracker that sees it
         self._tasks: list[tuple[float, str]] = []
@@ -201,21 +212,43 @@ class SimOperator:
         with self._lock:
             self._tasks.append((self.clock.now(), task))
 
-    def tip_HS(self, t_lab: np.ndarray) -> np.ndarray:
-        """Tip positions (N, 3) in HS (m) at lab times (NaN where the probe is put down)."""
-        t = np.asarray(t_lab, float).reshape(-1)
-        out = np.full((len(t), 3), np.nan)
+    def _task_index(self, t: np.ndarray) -> tuple[list[tuple[float, str]], np.ndarray]:
+        """The tasks so far and, per lab time, the index of the one under way (−1: none)."""
         with self._lock:
             tasks = list(self._tasks)
         if not tasks:
-            return out
-        starts = np.array([a for a, _ in tasks])
-        k = np.searchsorted(starts, t, side="right") - 1
+            return tasks, np.full(len(t), -1)
+        return tasks, np.searchsorted(np.array([a for a, _ in tasks]), t, side="right") - 1
+
+    def tip_HS(self, t_lab: np.ndarray) -> np.ndarray:
+        """Tip positions (N, 3) in HS (m) at lab times (NaN where the probe is put down or
+        in the divot)."""
+        t = np.asarray(t_lab, float).reshape(-1)
+        out = np.full((len(t), 3), np.nan)
+        tasks, k = self._task_index(t)
         for j, (t0, task) in enumerate(tasks):
             sel = k == j
             if sel.any():
                 out[sel] = self._task(task, t[sel] - t0)
         return out
+
+    def probe_poses(self, t_lab: np.ndarray, T_OT_HS: np.ndarray,
+                    tip_probe_m: np.ndarray) -> np.ndarray:
+        """The probe's true poses ``T_OT_probe`` (N, 4, 4) at lab times: swivelling in the
+        divot (``pivot``), else facing the camera with the tip on the bone (:meth:`tip_HS`
+        carried into OT by the hemisphere's poses ``T_OT_HS`` (N, 4, 4)); NaN when put down."""
+        t = np.asarray(t_lab, float).reshape(-1)
+        tip = np.einsum("nij,nj->ni", T_OT_HS[:, :3, :3], self.tip_HS(t)) + T_OT_HS[:, :3, 3]
+        T = facing_probe(tip, tip_probe_m)
+        tasks, k = self._task_index(t)
+        for j, (t0, task) in enumerate(tasks):
+            sel = k == j
+            if task == "pivot" and sel.any():
+                R0 = facing_probe(self.divot_OT_m[None], tip_probe_m)[0, :3, :3]
+                path = pivoting_probe(self.divot_OT_m, tip_probe_m, self.pivot_deg,
+                                      self.pivot_period_s, R0)
+                T[sel] = path(t[sel] - t0)
+        return T
 
     def _task(self, task: str, tau: np.ndarray) -> np.ndarray:
         b = self.bone
@@ -289,9 +322,11 @@ class SimScene:
 
 def operator_scene(**kw) -> SimScene:
     """The default scene plus the probe in the simulated operator's hand and the true humerus
-    (:func:`default_humerus`) on the flange: the operator digitizes when prompted
-    (``scene.operator.go(landmark)``)."""
+    (:func:`default_humerus`) on the flange: the operator pivots the probe in the divot and
+    digitizes when prompted (``scene.operator.go("pivot" | landmark)``). ``tip_probe_m``: the
+    probe's true tip (default :func:`probe_body`'s; another one is a bent probe)."""
     probe, tip = probe_body()
+    tip = np.asarray(kw.pop("tip_probe_m", tip), float)
     bone = kw.pop("humerus", None) or default_humerus()
     return SimScene(probe=probe, tip_probe_m=tip, humerus=bone, operator=SimOperator(bone), **kw)
 
@@ -421,11 +456,9 @@ class SimulatedTracker:
 
     def _T_OT_probe(self, t_lab: np.ndarray, T_OT_HS: np.ndarray | None = None) -> np.ndarray:
         sc = self.scene
-        if sc.operator is not None:         # the tip on the bone, which moves with the robot
+        if sc.operator is not None:         # in the divot, or on the bone (moves with the robot)
             T = self._T_OT_HS(t_lab) if T_OT_HS is None else T_OT_HS
-            tip = sc.operator.tip_HS(t_lab)
-            return facing_probe(np.einsum("nij,nj->ni", T[:, :3, :3], tip) + T[:, :3, 3],
-                                sc.tip_probe_m)
+            return sc.operator.probe_poses(t_lab, T, sc.tip_probe_m)
         if sc.probe_path is None:
             return np.full((len(t_lab), 4, 4), np.nan)
         return np.asarray(sc.probe_path(t_lab), float).reshape(-1, 4, 4)
