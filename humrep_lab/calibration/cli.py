@@ -127,8 +127,12 @@ def _humerus(args: argparse.Namespace) -> int:
     if args.sim:
         from humrep_lab.calibration.simlab import digitize_humerus_sim
 
+        from humrep_lab.calibration.probe import PivotSettings
+
         res, report = digitize_humerus_sim(out, T_EE_HS=X, cov_T_EE_HS=cov_X, seed=args.seed,
-                                           settings=settings, frames=args.frames)
+                                           settings=settings, frames=args.frames,
+                                           pivot_settings=PivotSettings(
+                                               seconds=args.pivot_seconds))
     else:
         pts_path = Path(args.points)
         pts = read_points(pts_path)
@@ -153,7 +157,9 @@ def _humerus(args: argparse.Namespace) -> int:
         line = {"file": str(out / "humerus.json"), "accepted": res.accepted,
                 "head_radius_mm": res.head.radius * 1e3, "head_rms_mm": res.head.rms * 1e3,
                 "T_EE_H_xyzwpr_mm_deg": res.xyzwpr, "sigma_xyzwpr_mm_deg": res.sigma_xyzwpr}
-        for key in ("truth_error_mm", "truth_error_deg"):
+        if "probe" in report["inputs"]:
+            line["probe_rms_mm"] = report["inputs"]["probe"]["rms_mm"]
+        for key in ("truth_error_mm", "truth_error_deg", "probe_truth_error_mm"):
             if key in report:
                 line[key] = report[key]
         if "mapped_toolframe_check" in report:
@@ -163,6 +169,10 @@ def _humerus(args: argparse.Namespace) -> int:
         print(json.dumps(json_safe(line)))
     else:
         print(f"humerus: {'accepted' if res.accepted else 'REJECTED: ' + '; '.join(res.reasons)}")
+        if "probe" in report["inputs"]:
+            pr = report["inputs"]["probe"]
+            print(f"  probe pivot: tip residual {pr['rms_mm']:.3f} mm RMS over {pr['n_poses']} "
+                  f"poses ({pr['file']})")
         print(f"  head radius {res.head.radius * 1e3:.2f} mm, residual {res.head.rms * 1e3:.2f} mm"
               f" RMS ({res.head.n_points} points, {int((~res.head.inliers).sum())} rejected)")
         if res.xyzwpr is not None:
@@ -206,8 +216,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--points", metavar="FILE", help="digitized points (CSV)")
     src.add_argument("--live", action="store_true", help="guided live digitizing")
     h.add_argument("--sim", action="store_true",
-                   help="with --live: on the simulated lab (the simulated operator digitizes "
-                        "a true humerus on the flange; default: off)")
+                   help="with --live: on the simulated lab (the simulated operator pivots the "
+                        "probe, then digitizes a true humerus on the flange; default: off)")
     h.add_argument("--out", required=True, metavar="DIR", help="output folder")
     h.add_argument("--frames", metavar="FRAMES.json",
                    help="the frames calibration (T_EE_HS and its covariance)")
@@ -220,5 +230,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     h.add_argument("--side", choices=("right", "left"), default="right",
                    help="which humerus (default: right)")
     h.add_argument("--seed", type=int, default=0, help="--sim: random seed (default: 0)")
+    h.add_argument("--pivot-seconds", type=float, default=10.0,
+                   help="--sim: the probe's pivot calibration before digitizing, s of "
+                        "swivelling (default: 10.0)")
     h.add_argument("--json", action="store_true", help="print one JSON line")
     h.set_defaults(func=_humerus)

@@ -82,6 +82,11 @@ def print_summary(s: dict[str, Any]) -> None:
     st = s.get("steps", {})
     print(f"humrep demo: a simulated session, {s['status']} in {s['seconds']} s"
           + (f" ({s['reason']})" if s["reason"] else ""))
+    piv = st.get("pivot_probe", {}).get("summary", {})
+    if piv:
+        print(f"  probe pivot: tip residual {piv['rms_mm']:.3f} mm RMS over {piv['n_poses']} "
+              f"poses; against the simulator's tip {piv.get('truth_error_mm', float('nan')):.3f}"
+              " mm")
     cal = st.get("calibrate_frames", {}).get("summary", {})
     if cal:
         te = cal.get("truth_error_mm", {})

@@ -77,11 +77,21 @@ def test_humerus_live_sim_and_points(capsys, sim_frames, tmp_path):
     the driver, the simulated operator stroking the true head and touching the epicondyles),
     with the frames calibration's T_EE_HS; then recomputed from the points file."""
     code, out, _ = run(capsys, "calibrate", "humerus", "--live", "--sim", "--frames",
-                       sim_frames / "frames.json", "--out", tmp_path / "a", "--json")
+                       sim_frames / "frames.json", "--out", tmp_path / "a", "--json",
+                       "--pivot-seconds", "4")
     assert code == 0
     line = json.loads(out.strip().splitlines()[-1])
     assert line["accepted"] and len(line["sigma_xyzwpr_mm_deg"]) == 6
     a = json.loads((tmp_path / "a" / "humerus.json").read_text())
+    # the probe was pivot-calibrated first, and its estimate (not the simulator's tip) is the
+    # tip every point used; the estimate is within 5 of its standard errors of the truth
+    probe = json.loads((tmp_path / "a" / "probe.json").read_text())
+    assert probe["passed"] and line["probe_rms_mm"] == probe["rms_mm"]
+    assert a["inputs"]["tip_offset_m"] == probe["tip_probe_m"]
+    assert a["inputs"]["probe"]["tip_probe_m"] == probe["tip_probe_m"]
+    truth = json.loads((tmp_path / "a" / "sim_truth.json").read_text())
+    assert a["probe_truth_error_mm"] <= 5 * probe["tip_sigma_mm"]
+    assert a["inputs"]["tip_offset_m"] != truth["tip_probe_m"]
     assert a["inputs"]["live"] and a["inputs"]["counts"] == {"head": 100, "medial": 5,
                                                              "lateral": 5}
     s = np.asarray(a["sigma_T_HS_H_mm_deg"])

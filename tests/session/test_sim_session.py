@@ -22,7 +22,19 @@ def _threads() -> set[str]:
     return {t.name for t in threading.enumerate()}
 
 
-def test_simulated_session_end_to_end_and_replay(tmp_path, capsys):
+BENT_TIP = (0.012, -0.152, -0.017)     # the simulated probe's true tip, 12.6 mm from nominal
+
+
+def test_simulated_session_end_to_end_and_replay(tmp_path, capsys, monkeypatch):
+    import numpy as np
+
+    import instruments.optotrak.sim as sim
+
+    # the lab's probe is bent: its true tip is not the nominal probe's; only a pivot
+    # calibration finds it, and the digitizing must use that estimate
+    nominal_scene = sim.operator_scene
+    monkeypatch.setattr(sim, "operator_scene",
+                        lambda **kw: nominal_scene(tip_probe_m=BENT_TIP, **kw))
     before = _threads()
     rc = main(["run", str(ROOT / "data" / "short-sim.toml"), "--sim", "--sessions",
                str(tmp_path), "--json"])
@@ -36,6 +48,18 @@ def test_simulated_session_end_to_end_and_replay(tmp_path, capsys):
     # the error against the truth is within 4 reported sigmas (and the study's 1 mm, 1 deg)
     assert cal["truth_error_mm"]["T_R_OT"] < max(4 * sigma["sigma_summary"]["T_R_OT_mm"], 0.05)
     assert cal["truth_error_mm"]["T_R_OT"] < 1.0 and cal["truth_error_deg"]["T_R_OT"] < 1.0
+    # the pivot: within 5 of its standard errors of the true (bent) tip; the digitizing used
+    # exactly that estimate and found the true humerus within 4 of its reported sigmas
+    piv = steps["pivot_probe"] / "attempt-1"
+    probe = json.loads((piv / "probe.json").read_text())
+    tip_err = json.loads((piv / "truth_error.json").read_text())["tip_truth_error_mm"]
+    assert probe["passed"] and tip_err <= 5 * probe["tip_sigma_mm"]
+    dig = steps["digitize_humerus"] / "attempt-1"
+    hum = json.loads((dig / "humerus.json").read_text())
+    assert hum["inputs"]["tip_offset_m"] == probe["tip_probe_m"] != list(BENT_TIP)
+    assert hum["inputs"]["probe"]["file"].endswith("probe.json")
+    dig_err = json.loads((dig / "truth_error.json").read_text())
+    assert dig_err["truth_error_mm"] <= 4 * np.linalg.norm(hum["sigma_T_HS_H_mm_deg"][:3])
     run = next(p for k, p in steps.items() if k.endswith("-run"))
     rec = json.loads((run / "attempt-1" / "result.json").read_text())
     assert rec["summary"]["dropped"] == 0 and rec["summary"]["joint_samples"] > 100
@@ -47,7 +71,7 @@ def test_simulated_session_end_to_end_and_replay(tmp_path, capsys):
     assert main(["replay", doc["session"], "--out", str(tmp_path / "replay"), "--json"]) == 0
     rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     kinds = {s["kind"] for s in rep["steps"] if s["status"] == "same"}
-    assert {"calibrate_frames", "digitize_humerus", "verify", "refine"} <= kinds
+    assert {"pivot_probe", "calibrate_frames", "digitize_humerus", "verify", "refine"} <= kinds
     assert rep["different"] == []
 
     # a stored result that no longer follows from its raw data is reported
