@@ -125,9 +125,8 @@ def _humerus(args: argparse.Namespace) -> int:
     if args.frames:
         X, cov_X = _read_frames_json(Path(args.frames))
     if args.sim:
-        from humrep_lab.calibration.simlab import digitize_humerus_sim
-
         from humrep_lab.calibration.probe import PivotSettings
+        from humrep_lab.calibration.simlab import digitize_humerus_sim
 
         res, report = digitize_humerus_sim(out, T_EE_HS=X, cov_T_EE_HS=cov_X, seed=args.seed,
                                            settings=settings, frames=args.frames,
