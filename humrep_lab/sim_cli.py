@@ -81,9 +81,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     group.required = True
     plant = group.add_parser("plant", help="draw a simulated controller's constants (TOML)")
     plant.add_argument("--random", required=True, metavar="SEED",
-                       type=number(int, minimum=0, what="a seed >= 0"))
-    plant.add_argument("--out", required=True, metavar="plant.toml")
-    plant.add_argument("--json", action="store_true")
+                       type=number(int, minimum=0, what="a seed >= 0"),
+                       help="draw the constants from the plausible range with this random "
+                            "seed (required)")
+    plant.add_argument("--out", required=True, metavar="plant.toml",
+                       help="output plant TOML (required)")
+    plant.add_argument("--json", action="store_true", help="print one JSON line")
     plant.set_defaults(func=_plant)
     seconds = {"type": number(float, minimum=0, inclusive=False, what="a duration > 0 s"),
                "default": None, "help": "stop after S seconds (default: run until Ctrl-C)"}

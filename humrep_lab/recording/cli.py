@@ -92,20 +92,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     rs.required = True
     r = rs.add_parser("recover", help="turn a crashed NAME.mcap.part into a valid MCAP with "
                                       "everything that reached the disk")
-    r.add_argument("file", metavar="FILE.part")
+    r.add_argument("file", metavar="FILE.part", help="the crashed capture (NAME.mcap.part)")
     r.add_argument("--out", default=None, help="output (default: NAME.mcap beside it)")
     r.add_argument("--force", action="store_true", help="overwrite an existing output")
     r.add_argument("--json", action="store_true", help="print one JSON line")
     r.set_defaults(func=_recover)
     i = rs.add_parser("info", help="what a capture holds (frames, samples, events, drops)")
-    i.add_argument("file", metavar="CAPTURE.mcap")
+    i.add_argument("file", metavar="CAPTURE.mcap", help="a capture file")
     i.add_argument("--json", action="store_true", help="print one JSON line")
     i.set_defaults(func=_info)
 
     p = sub.add_parser("replay", help="re-derive verification, kinetics and the report from a "
                                       "capture alone (optionally log it to rerun), or every "
                                       "step of a session folder from its raw files")
-    p.add_argument("capture", metavar="CAPTURE.mcap|SESSION_DIR")
+    p.add_argument("capture", metavar="CAPTURE.mcap|SESSION_DIR",
+                   help="a capture file, or a session folder (every step)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default: the capture's name without .mcap; for a "
                         "session SESSION_DIR/replay)")

@@ -141,30 +141,33 @@ def register(robot_sub: argparse._SubParsersAction) -> None:
 
     up = robot_sub.add_parser("upload", help="check, upload and read back a .LS program "
                               "(with NAME_INIT.LS beside it)")
-    up.add_argument("file", metavar="FILE.LS")
+    up.add_argument("file", metavar="FILE.LS",
+                    help="the replay program (.LS, FANUC units mm/deg); its INIT beside it")
     common(up)
     up.set_defaults(func=_upload)
     run = robot_sub.add_parser("run", help="run a program on the controller (moves the robot)")
-    run.add_argument("name", metavar="NAME")
+    run.add_argument("name", metavar="NAME", help="the uploaded program's name")
     run.add_argument("--confirm", action="store_true",
                      help="required: the operator confirms that the cell is clear")
     run.add_argument("--wait", action="store_true", help="wait until the program has ended")
-    run.add_argument("--json", action="store_true")
+    run.add_argument("--json", action="store_true", help="print one JSON line")
     common(run)
     run.set_defaults(func=_run)
     ab = robot_sub.add_parser("abort", help="abort the running program")
-    ab.add_argument("--json", action="store_true")
+    ab.add_argument("--json", action="store_true", help="print one JSON line")
     common(ab)
     ab.set_defaults(func=_abort)
     st = robot_sub.add_parser("status", help="program state, line and error of the controller")
-    st.add_argument("--json", action="store_true")
+    st.add_argument("--json", action="store_true", help="print one JSON line")
     common(st)
     st.set_defaults(func=_status)
     sm = robot_sub.add_parser("stream", help="record the controller's joint stream to Parquet "
                               "(t, q1..q6 URDF rad, t_controller, t_host, seq)")
     sm.add_argument("--seconds", required=True,
-                    type=number(float, minimum=0, inclusive=False, what="a duration > 0 s"))
-    sm.add_argument("--out", required=True, metavar="joints.parquet")
+                    type=number(float, minimum=0, inclusive=False, what="a duration > 0 s"),
+                    help="how long to record, s (required)")
+    sm.add_argument("--out", required=True, metavar="joints.parquet",
+                    help="output Parquet file (required)")
     common(sm)
     sm.set_defaults(func=_stream)
 

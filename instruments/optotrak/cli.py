@@ -21,26 +21,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     def common(q: argparse.ArgumentParser) -> None:
         q.add_argument("--sim", action="store_true", help="use the simulated tracker")
         q.add_argument("--settings", help="lab settings TOML with an [optotrak] table")
-        q.add_argument("--rate", type=float, default=100.0, help="frame rate, Hz (100)")
+        q.add_argument("--rate", type=float, default=100.0, help="frame rate, Hz (default: 100)")
         q.add_argument("--rig", action="append", default=[], metavar="FILE.rig",
-                       help="rigid body file, in strober order (repeat; name = file stem)")
+                       help="rigid body file, in strober order (repeat; name = file stem; "
+                            "default: none, with --sim the simulator's bodies)")
         q.add_argument("--markers", type=int, help="markers fired (default: the rigid bodies')")
-        q.add_argument("--seed", type=int, default=0, help="simulator random seed")
+        q.add_argument("--seed", type=int, default=0,
+                       help="--sim: simulator random seed (default: 0)")
 
     s = tsub.add_parser("status", help="what the tracker sees now (JSON)")
     common(s)
     s.set_defaults(func=_status)
     c = tsub.add_parser("capture", help="capture frames to a Parquet file")
     common(c)
-    c.add_argument("--seconds", type=float, required=True)
-    c.add_argument("--out", required=True, help="FILE.parquet")
+    c.add_argument("--seconds", type=float, required=True, help="capture time, s (required)")
+    c.add_argument("--out", required=True, help="FILE.parquet (required)")
     c.set_defaults(func=_capture)
     v = tsub.add_parser("pivot", help="pivot-calibrate the probe, write probe.json")
     common(v)
-    v.add_argument("--out", required=True, help="probe.json")
-    v.add_argument("--seconds", type=float, default=10.0, help="swivelling time (10)")
-    v.add_argument("--probe", default="probe", help="the probe's rigid body name (probe)")
-    v.add_argument("--threshold-mm", type=float, default=0.5, help="pass if RMS ≤ this (0.5)")
+    v.add_argument("--out", required=True, help="probe.json (required)")
+    v.add_argument("--seconds", type=float, default=10.0,
+                   help="swivelling time, s (default: 10)")
+    v.add_argument("--probe", default="probe",
+                   help="the probe's rigid body name (default: probe)")
+    v.add_argument("--threshold-mm", type=float, default=0.5,
+                   help="pass if the RMS residual ≤ this, mm (default: 0.5)")
     v.set_defaults(func=_pivot)
 
 

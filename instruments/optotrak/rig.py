@@ -110,7 +110,7 @@ def read_rig(path: str | Path) -> RigFile:
 
 def _count(tok: str, where: dict, field_name: str) -> int:
     word = tok.split(";")[0].split()
-    if len(word) != 1 or not word[0].isdigit():
+    if len(word) != 1 or not (word[0].isascii() and word[0].isdigit()):   # not "¹"
         raise InputFormatError(f"{tok.strip()!r}", **where, field=field_name,
                                expected="a whole number")
     return int(word[0])

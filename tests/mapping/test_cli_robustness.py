@@ -262,17 +262,11 @@ def _options(parser: argparse.ArgumentParser, path=()):
             yield " ".join(path), action
 
 
-# the instrument groups (robot upload/run/abort/status/stream, sim, tracker) are their owners'
-# to bring to this rule; every command of the offline chain and the session follows it
-INSTRUMENT_COMMANDS = ("robot upload", "robot run", "robot abort", "robot status",
-                       "robot stream", "sim ", "tracker ", "replay", "record")
-
-
 def test_every_option_has_help_with_its_default():
+    """Every argument of every command has help, and every option with a default states it
+    (the instrument groups robot, sim, tracker, record and replay included)."""
     missing = []
     for command, a in _options(build_parser()):
-        if command.startswith(INSTRUMENT_COMMANDS):
-            continue
         flag = a.option_strings[0] if a.option_strings else a.dest
         has_default = (a.option_strings and a.default is not None
                        and not isinstance(a, argparse._StoreTrueAction))
