@@ -48,10 +48,16 @@ def uncached_kernels(kernels: tuple[tuple[str, str], ...] = KERNELS) -> list[str
     return missing
 
 
-def notify_if_compiling(stream: TextIO | None = None) -> bool:
-    """Print one line on ``stream`` (stderr) when the kernels are not cached yet; returns
-    whether it did."""
-    missing = uncached_kernels()
+IK_KERNELS: tuple[tuple[str, str], ...] = (("humrep_lab.robot.opw", "solve_branches"),)
+"""The compiled entry point of the inverse kinematics alone (``humrep robot ik``)."""
+
+
+def notify_if_compiling(stream: TextIO | None = None,
+                        kernels: tuple[tuple[str, str], ...] | None = None) -> bool:
+    """Print one line on ``stream`` (stderr) when the kernels a command is about to call
+    (``kernels``; default :data:`KERNELS`, every mapping's) are not cached yet; returns whether
+    it did."""
+    missing = uncached_kernels() if kernels is None else uncached_kernels(kernels)
     if missing:
         lo, hi = COMPILE_SECONDS
         print(f"compiling the numba kernels once ({len(missing)} to build, about {lo}-{hi} s; "

@@ -63,10 +63,12 @@ def _fk(args: argparse.Namespace) -> int:
 def _ik(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from humrep_lab.kernels import IK_KERNELS, notify_if_compiling
     from humrep_lab.robot import OUT_OF_LIMITS, SINGULAR, UNREACHABLE, ik, m20ia
     from humrep_lab.robot.conventions import from_xyzwpr
 
     pose = _numbers(args.pose, 6, "--pose", "X,Y,Z mm and W,P,R deg")
+    notify_if_compiling(kernels=IK_KERNELS)      # the IK kernel's first compile takes seconds
     sol = ik(m20ia(), from_xyzwpr(pose))
     q = sol.q[0][sol.valid[0]]
     print(json.dumps({"solutions": q.tolist()}))

@@ -72,3 +72,23 @@ def test_bad_arguments_give_one_line_and_exit_2(capsys, argv, needle):
     assert out == ""
     assert err.count("\n") == 1 and needle in err
     assert "Traceback" not in err
+
+
+def test_ik_says_when_its_kernel_is_about_to_compile(capsys, monkeypatch):
+    """The first-run notice of ``robot ik``: asked about the IK's own compiled entry point
+    (a numba dispatcher with an on-disk cache), printed on stderr, the JSON untouched."""
+    from numba.core.registry import CPUDispatcher
+
+    import humrep_lab.kernels as k
+    from humrep_lab.robot import opw
+
+    assert all(isinstance(getattr(opw, name), CPUDispatcher) for _, name in k.IK_KERNELS)
+    asked = []
+    monkeypatch.setattr(k, "uncached_kernels",
+                        lambda kernels=k.KERNELS: asked.append(kernels) or ["opw"])
+    T = fk(m20ia(), fanuc_to_urdf(np.radians([15.0, 20.0, -10.0, 30.0, -60.0, 45.0])))
+    code, out, err = run(capsys, "robot", "ik", "--pose",
+                         ",".join(f"{v:.12f}" for v in to_xyzwpr(T)))
+    assert code == 0 and json.loads(out)["solutions"]
+    assert asked == [k.IK_KERNELS]
+    assert err.startswith("compiling the numba kernels once") and err.count("\n") == 1
