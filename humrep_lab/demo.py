@@ -136,7 +136,7 @@ def run_demo(out_dir: Path, n_toolframes: int = 36, seed: int = 2020) -> dict:
     result = dataclasses.replace(result, desired=str(trial_path),
                                  achieved=str(out_dir / "achieved_tracker.parquet"))
     vdoc = write_verification(result, vdir)
-    kdoc = write_kinetics(result, traj.humerus_length_or_default, vdir)
+    kdoc = write_kinetics(result, traj.humerus_length, vdir)
     program_json = out_dir / f"{main.name}.program.json"
     write_json(program_json, {"name": main.name, "points_kept": len(best.program.q),
                               "frames": len(r.times), "segment_ms": {

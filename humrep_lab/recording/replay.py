@@ -151,7 +151,7 @@ def derive(capture: Capture, out_dir: str | Path, *, name: str,
                                  achieved=f"{name}#{source}")
     vdir = out / "verification"
     vdoc = write_verification(result, vdir)
-    write_kinetics(result, desired.humerus_length_or_default, vdir)
+    write_kinetics(result, desired.humerus_length, vdir)
     if report:
         trial_report(vdir, out / "report", name=Path(name).stem)
     doc = {"capture": name, "humrep_lab_version": __version__, "complete": capture.complete,

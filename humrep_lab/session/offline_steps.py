@@ -144,6 +144,7 @@ def program_step(ctx: StepContext) -> StepOutcome:
     import numpy as np
 
     from humrep_lab.motion.formats.seed import read_joint_table
+    from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
     from humrep_lab.program.motion_program import ProgramSettings, build_program, to_tp
     from instruments.fanuc.ls import program_name, save_ls
 
@@ -153,14 +154,16 @@ def program_step(ctx: StepContext) -> StepOutcome:
     T_EE_H = np.asarray(mapping["T_EE_H"], dtype=float)
     name = program_name(ctx.spec.trial.name, max_length=30)   # room for the _INIT suffix
     settings = ProgramSettings(uniform=bool(_setting(ctx, "uniform", False, bool)))
-    length = mapping.get("humerus_length_m") or 0.30
-    mp = build_program(t, q, T_EE_H, float(length), name, settings)
+    length = mapping.get("humerus_length_m")
+    assumed = None if length else DEFAULT_HUMERUS_LENGTH_M    # the program's distal point
+    mp = build_program(t, q, T_EE_H, float(length or assumed), name, settings)
     main, init = to_tp(mp)
     init_path = save_ls(init, ctx.dir)
     main_path = save_ls(main, ctx.dir, init=init)
     return StepOutcome({"program": main_path.name, "init": init_path.name},
                        {"name": main.name, "points": len(mp.q),
-                        "programmed_s": round(float(mp.durations_s.sum()), 3)})
+                        "programmed_s": round(float(mp.durations_s.sum()), 3),
+                        "humerus_length_assumed_m": assumed})
 
 
 def predict_step(ctx: StepContext) -> StepOutcome:
@@ -217,7 +220,7 @@ def verify_step(ctx: StepContext) -> StepOutcome:
     result = dataclasses.replace(result, desired=str(desired_path), achieved=str(achieved_path))
     vdir = ctx.dir / "verification"
     doc = write_verification(result, vdir)
-    write_kinetics(result, desired.humerus_length_or_default, vdir)
+    write_kinetics(result, desired.humerus_length, vdir)
     return StepOutcome({"verification": "verification"},
                        {"all_pass": bool(result.all_passed), "pass": doc["pass"],
                         "nmae_percent": {v: m["magnitude_of_difference"]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -130,7 +131,15 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_kinetics:
         from humrep_lab.verify.verify_kinetics import write_kinetics
 
-        kin = write_kinetics(result, desired.humerus_length_or_default, args.out)
+        kin = write_kinetics(result, desired.humerus_length, args.out)
+    if desired.humerus_length is None and (kin is not None
+                                           or result.humerus_length_assumed_m is not None):
+        print(f"warning: {desired_path}: no humerus length in the trial; assuming "
+              f"{desired.humerus_length_or_default:g} m ("
+              + ", ".join(w for w, used in (("the frame fit's weight",
+                                             result.humerus_length_assumed_m is not None),
+                                            ("the kinetics model", kin is not None)) if used)
+              + "), recorded as humerus_length_assumed_m", file=sys.stderr)
     ok = result.all_passed
     if args.json:
         print(json.dumps({"out": str(args.out), "frames": doc["frames"], "axes": doc["axes"],

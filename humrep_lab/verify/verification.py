@@ -320,6 +320,8 @@ class VerificationResult:
     calibration_error: Mapping[str, object] | None = None
     """With trusted frames (``frame_fit="none"`` on measured poses): the yaw (deg) and
     translation (m) a yaw + translation fit would still have absorbed."""
+    humerus_length_assumed_m: float | None = None
+    """The humerus length (m) the frame fit assumed because the desired trial has none."""
     record: Record | None = None
     """Every desired frame inside the achieved record (the window plus the trimmed ends), for
     plots and ``signals.parquet``; the statistics use only ``record.in_window``."""
@@ -411,6 +413,9 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
     else:
         raise VerificationError(f"achieved: expected a Trajectory or AchievedJoints, got "
                                 f"{type(achieved).__name__}")
+    length_assumed = None           # the frame fit weighs orientation by the humerus length
+    if (fit or residual_wanted) and not (s.length_scale_m or desired.humerus_length):
+        length_assumed = desired.humerus_length_or_default
     if len(t_a) < 3:
         raise VerificationError(f"achieved: {len(t_a)} frame(s), expected at least 3")
     check_finite_poses(T_a, "achieved")
@@ -527,7 +532,8 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
                             correlation=ta.correlation),
         axes=axes, R_axes_lab=A, nmae_percent=nmae, spans=spans,
         passed=passes(nmae, s.pass_metric), settings=s, notes=tuple(notes), tempo=tempo,
-        calibration_error=calibration, record=record)
+        calibration_error=calibration, record=record,
+        humerus_length_assumed_m=length_assumed)
 
 
 def _tempo_policy(ta: TimeAlignment, t_d: Array, sig_d: Array, t_a: Array, sig_a: Array,
@@ -604,6 +610,7 @@ def summary(result: VerificationResult) -> dict:
         "spans_si": {v: {k: _num(x, 9) for k, x in r.spans[v].items()} for v in VARIABLES},
         "R_axes_lab": np.round(r.R_axes_lab, 12).tolist(),
         "notes": list(r.notes),
+        "humerus_length_assumed_m": r.humerus_length_assumed_m,
     }
 
 

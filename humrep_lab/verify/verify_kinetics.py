@@ -17,6 +17,7 @@ import pandas as pd
 from humrep_lab import __version__
 from humrep_lab.fileio import atomic_path, json_safe, write_json
 from humrep_lab.motion.activities import parse_activity
+from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
 from humrep_lab.verify.kinetics import (
     ELBOW_FLEXION_DEG,
     Loads,
@@ -31,22 +32,27 @@ COLUMNS = {"axial_force": "axial_force_N", "bending_moment": "bending_moment_Nm"
            "torsional_moment": "torsional_moment_Nm"}
 
 
-def verification_loads(result: VerificationResult, humerus_length: float
+def verification_loads(result: VerificationResult, humerus_length: float | None
                        ) -> tuple[ProsthesisModel, Loads, Loads, dict[str, Any]]:
-    """(model, desired loads, achieved loads on the desired clock, errors) of a verification."""
+    """(model, desired loads, achieved loads on the desired clock, errors) of a verification;
+    ``humerus_length`` (m) None: :data:`DEFAULT_HUMERUS_LENGTH_M`."""
     activity = parse_activity(result.activity, strict=False)
-    model = ProsthesisModel.for_activity(activity, humerus_length)
+    model = ProsthesisModel.for_activity(activity, humerus_length or DEFAULT_HUMERUS_LENGTH_M)
     desired = interface_loads(result.times, result.T_lab_humerus_desired, model)
     achieved = interface_loads(result.achieved_times, result.T_lab_humerus_achieved, model)
     achieved = dataclasses.replace(achieved, times=desired.times)
     return model, desired, achieved, kinetic_errors(desired, achieved, activity=activity)
 
 
-def write_kinetics(result: VerificationResult, humerus_length: float, out_dir: str | Path
-                   ) -> dict[str, Any]:
+def write_kinetics(result: VerificationResult, humerus_length: float | None,
+                   out_dir: str | Path) -> dict[str, Any]:
     """Write ``kinetics.parquet`` (t, desired_/achieved_ axial force N, bending and torsional
-    moments N·m) and ``kinetics.json`` (model, errors); return the JSON document."""
+    moments N·m) and ``kinetics.json`` (model, errors); return the JSON document.
+    ``humerus_length`` (m) is the trial's; None (the trial has none): the model assumes
+    :data:`DEFAULT_HUMERUS_LENGTH_M`, recorded as ``humerus_length_assumed_m``."""
     out = Path(out_dir)
+    assumed = None if humerus_length else DEFAULT_HUMERUS_LENGTH_M
+    humerus_length = humerus_length or DEFAULT_HUMERUS_LENGTH_M
     model, desired, achieved, errors = verification_loads(result, humerus_length)
     frame = pd.DataFrame({"t": desired.times})
     for src, loads in (("desired", desired), ("achieved", achieved)):
@@ -56,6 +62,7 @@ def write_kinetics(result: VerificationResult, humerus_length: float, out_dir: s
         frame.to_parquet(tmp, index=False)
     doc = {
         "activity": result.activity,
+        "humerus_length_assumed_m": assumed,
         "model": {"humerus_length_m": humerus_length, "mass_kg": model.mass,
                   "elbow_flexion_deg": ELBOW_FLEXION_DEG.get(
                       parse_activity(result.activity, strict=False)),

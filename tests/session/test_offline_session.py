@@ -33,6 +33,16 @@ def test_dry_run_protocol_runs_headless_and_resumes_nothing_twice(tmp_path, caps
     _, rec = store.completed(verify)
     assert set(rec.summary["nmae_percent"]) == set(VARIABLES)
     assert all(v is None or v >= 0 for v in rec.summary["nmae_percent"].values())
+    # the bundled CMU trial has its skeleton's humerus length: no output assumes one
+    path, _ = store.completed(verify)
+    kin = json.loads((path / "verification" / "kinetics.json").read_text())
+    _, prog = store.completed(next(s for s in steps if s.kind == "program"))
+    mapped, mrec = store.completed(next(s for s in steps if s.kind == "map"))
+    mapping = json.loads((mapped / mrec.outputs["mapping"]).read_text())
+    assert mapping["humerus_length_m"] == kin["model"]["humerus_length_m"] > 0.2
+    assert kin["humerus_length_assumed_m"] is None
+    assert prog.summary["humerus_length_assumed_m"] is None
+    assert mapping["humerus_length_assumed_m"] is None
     # a second run of a completed session does nothing and adds no attempt
     assert main(["run", "--resume", doc["session"], "--json"]) == 0
     assert all(len(store.attempts(s)) == 1 for s in steps)

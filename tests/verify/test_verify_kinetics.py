@@ -59,3 +59,35 @@ def test_no_kinetics_option(trial):
                str(tmp / "same.parquet"), "--out", str(out), "--no-kinetics"])
     assert rc == 0
     assert not (out / "kinetics.json").exists() and (out / "verification.json").exists()
+
+
+def test_a_missing_humerus_length_warns_once_and_is_recorded(tmp_path, capsys):
+    """A trial without a humerus length: one warning on stderr, and 0.30 m recorded as
+    assumed in every output that used it (the frame fit's weight in verification.json, the
+    model in kinetics.json); with a length nothing is recorded as assumed."""
+    from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
+
+    d = desired_traj().replace(humerus_length=None)
+    write_trajectory(d, tmp_path / "UEK_002_JJ_01.parquet")
+    write_trajectory(d, tmp_path / "same.parquet")
+    out = tmp_path / "out"
+    rc = main(["verify", "--desired", str(tmp_path / "UEK_002_JJ_01.parquet"), "--achieved",
+               str(tmp_path / "same.parquet"), "--out", str(out), "--json"])
+    assert rc == 0
+    err = capsys.readouterr().err
+    assert err.count("humerus length") == 1 and "humerus_length_assumed_m" in err
+    kin = json.loads((out / "kinetics.json").read_text())
+    ver = json.loads((out / "verification.json").read_text())
+    assert kin["humerus_length_assumed_m"] == DEFAULT_HUMERUS_LENGTH_M
+    assert kin["model"]["humerus_length_m"] == DEFAULT_HUMERUS_LENGTH_M
+    assert ver["humerus_length_assumed_m"] == DEFAULT_HUMERUS_LENGTH_M   # the yaw fit's weight
+
+
+def test_a_recorded_humerus_length_is_not_assumed(trial, capsys):
+    _, tmp = trial
+    out = tmp / "out3"
+    assert main(["verify", "--desired", str(tmp / "UEK_001_JJ_01.parquet"), "--achieved",
+                 str(tmp / "same.parquet"), "--out", str(out), "--json"]) == 0
+    assert "humerus length" not in capsys.readouterr().err
+    assert json.loads((out / "kinetics.json").read_text())["humerus_length_assumed_m"] is None
+    assert json.loads((out / "verification.json").read_text())["humerus_length_assumed_m"] is None
