@@ -1,5 +1,5 @@
 """The operator TUI through a whole simulated session (real drivers, simulated lab): the
-operator confirms every robot motion, aborts the replay mid-run (the simulated controller
+operator confirms the probe in the divot and every robot motion, aborts the replay mid-run (the simulated controller
 reports ABORTED, asked, not assumed), resumes, and the session completes."""
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ def test_operator_runs_a_simulated_session_with_an_abort(tmp_path):
                           instrument_status=lambda: instrument_status(ses.instruments))
         async with app.run_test(size=(120, 36)) as pilot:
             await pilot.press("r")
-            for _ in range(2):                         # calibration, digitizing
+            for _ in range(3):       # probe in the divot (operator), calibration, digitizing
                 await confirm_next(pilot, app)
             await confirm_next(pilot, app)             # the replay
             # abort once the simulated robot executes the replay (its program is running)
