@@ -1,6 +1,7 @@
 """The operator TUI through a whole simulated session (real drivers, simulated lab): the
-operator confirms the probe in the divot and every robot motion, aborts the replay mid-run (the simulated controller
-reports ABORTED, asked, not assumed), resumes, and the session completes."""
+operator confirms the probe in the divot and every robot motion, aborts the replay mid-run
+(the simulated controller reports ABORTED, asked, not assumed), resumes, and the session
+completes."""
 
 from __future__ import annotations
 
