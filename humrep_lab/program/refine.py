@@ -97,6 +97,35 @@ class RefineSettings:
     """A segment counts as stretched by the controller when its achieved spacing exceeds the
     programmed one by this much more than the run's median excess (half an ITP period)."""
 
+    path_update: str = "norm_optimal"
+    """How the waypoints learn from the time-aligned error: ``"norm_optimal"`` — the
+    norm-optimal update through the planner's controller model (every frame's error in
+    position, velocity and acceleration, :func:`norm_optimal_path`); ``"pointwise"`` — each
+    waypoint moves by ``path_gain`` × its own error."""
+    untimed_path: str = "planner"
+    """The waypoints' update while the run's tempo is still off (the time-aligned error is
+    mostly lag): ``"pass"`` — ``path_gain`` × the error at the pass times; ``"planner"`` —
+    the norm-optimal update against the planner model's own prediction (model inversion)."""
+    ilc_gain: float = 0.8
+    """Fraction γ of the norm-optimal change applied (< 1: room for the plant/planner
+    mismatch)."""
+    ilc_lambda: float = 0.3
+    """Norm-optimal weight on the size of the change (relative, see ``program/ilc.py``)."""
+    ilc_mu: float = 0.0
+    """Norm-optimal weight on the difference of consecutive changes (relative)."""
+    ilc_order_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Weights of the position, velocity and acceleration errors, each relative to its goal
+    (5, 10, 15 %) times the desired joints' RMS of that derivative."""
+    ilc_lowpass_hz: float | None = 8.0
+    """Low-pass of the achieved joints and of the operator before comparing (verification
+    low-passes the achieved at 8 Hz)."""
+    ilc_peak_weight: float = 5.0
+    """Extra weight of the frames near the desired loads' peaks (Gaussian bump of height
+    this, width ``ilc_peak_width_s``): the loads' error at peak is a single frame's."""
+    ilc_peak_width_s: float = 0.03
+    ilc_max_step_rad: float = float(np.radians(5.0))
+    """Largest norm-optimal waypoint change per iteration and joint (rad)."""
+
     def __post_init__(self) -> None:
         if self.iterations < 0:
             raise HumrepError(f"iterations: expected >= 0, got {self.iterations}")
@@ -140,6 +169,10 @@ class Measurement:
     q_at_time: Array | None = None
     """The achieved joints (K, 6) at each waypoint's recorded time plus the delay (the time
     base verification compares on)."""
+    run_t: Array | None = None
+    """The run itself: times (M,) s on the run's clock and joints ``run_q`` (M, 6) URDF rad
+    (the norm-optimal path update compares every frame, not only the waypoints)."""
+    run_q: Array | None = None
 
     @property
     def tempo(self) -> float:
@@ -218,7 +251,7 @@ def measure(desired: Desired, mp: MotionProgram, run_t: Array, run_q: Array,
     typical, floor = _fit_spacing(mp.durations_s[both], achieved[both])
     return Measurement(p=p, reliable=reliable, offset_s=offset, timing_error_s=err,
                        achieved_s=achieved, q_at_pass=q_at, floor_s=floor, q_at_time=q_time,
-                       typical_excess_s=typical)
+                       typical_excess_s=typical, run_t=run_t, run_q=run_q)
 
 
 def _fit_spacing(D: Array, a: Array) -> tuple[float, float]:
@@ -259,6 +292,9 @@ class RefineState:
 
     min_segment_s: float
     history: list[dict] = field(default_factory=list)
+    peak_times_s: tuple[float, ...] = ()
+    """Recorded times (s, the desired's clock) of the desired loads' peaks (from the
+    verification of the first run), where the norm-optimal update weighs the error more."""
 
 
 def _merge(C: Array, excess: float, floor: float, q: Array, model: RobotModel
@@ -304,7 +340,12 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     dq[[0, -1]] = 0.0
     if not s.path_at_turnarounds:
         dq[~m.reliable] = 0.0
-    step = np.clip(s.path_gain * dq, -s.max_step_rad, s.max_step_rad)
+    if timed and s.path_update == "norm_optimal" and m.run_t is not None:
+        step = norm_optimal_path(desired, mp, m, s, peak_times_s=state.peak_times_s)
+    elif not timed and s.untimed_path == "planner":
+        step = norm_optimal_path(desired, mp, None, s, peak_times_s=state.peak_times_s)
+    else:
+        step = np.clip(s.path_gain * dq, -s.max_step_rad, s.max_step_rad)
     q_new = mp.q + step
     # merge segments the controller cannot follow (shorter than the learned floor)
     keep_pos = _merge(C_new, excess, state.min_segment_s, q_new, model)
@@ -319,6 +360,81 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     return time_program(desired.times, desired.q, T_R_H, idx, desired.T_EE_H,
                         desired.humerus_length, mp.name, mp.subsample, ps, model,
                         requested=requested, q_points=q_new[keep_pos])
+
+
+def _rows_at(t_grid: Array, X: Array, t: Array) -> Array:
+    """Rows of ``X`` (M, ...) sampled at ``t_grid`` (M,) linearly interpolated at ``t``."""
+    j = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(t_grid) - 2)
+    f = ((t - t_grid[j]) / (t_grid[j + 1] - t_grid[j]))[:, None]
+    return (1.0 - f) * X[j] + f * X[j + 1]
+
+
+def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None,
+                      settings: RefineSettings = RefineSettings(),
+                      planner=None, peak_times_s: tuple[float, ...] = ()) -> Array:
+    """Waypoint change (K, 6) rad of the norm-optimal update (``program/ilc.py``): the error
+    ``desired − achieved`` of every mapped frame the program covers, on the verification's
+    time base (recorded time + the run's delay), in joint position, velocity and acceleration
+    (each over its goal × the desired's RMS), against the operator of the *planner's*
+    controller model (``planner``: ``ControllerSettings()`` by default — its filter length,
+    never the plant's) with hats at the waypoints' recorded times and the gap the run showed
+    between segments. Both the run and the operator are low-passed as verification filters
+    the achieved. First and last waypoints stay. Without a measurement (``m=None``) the
+    achieved is the planner model's own prediction of ``mp`` on time (no gap): the update
+    then pre-compensates the planner's filter (model inversion, no run needed)."""
+    from humrep_lab.motion.smoothing import butterworth_filter
+    from humrep_lab.program.ilc import norm_optimal_step, schedule_at, waypoint_basis
+    from humrep_lab.verify.metrics import GOALS_PERCENT
+    from instruments.fanuc.controller_model import ControllerSettings
+
+    s = settings
+    planner = planner or ControllerSettings()
+    tau, itp = planner.accel_time_s, planner.itp_s
+    t_rec = mp.times - mp.times[0]
+    if m is not None:
+        assert m.run_t is not None and m.run_q is not None
+        run_t = np.asarray(m.run_t, dtype=float)
+        offset, gap = m.offset_s, max(m.typical_excess_s, 0.0)
+        tg = np.arange(run_t[0], run_t[-1] + 1e-9, itp)
+    else:
+        offset, gap = 0.0, 0.0
+        tg = np.arange(-2 * tau, t_rec[-1] + 2 * tau + 1e-9, itp)
+    a, b = schedule_at(t_rec + offset, tau, gap)
+    phi = waypoint_basis(tg, a, b, tau)
+    if m is not None:
+        qg = np.stack([np.interp(tg, run_t, m.run_q[:, j]) for j in range(6)], axis=1)
+    else:
+        qg = phi @ mp.q
+    if s.ilc_lowpass_hz is not None:
+        qg = butterworth_filter(qg, 1.0 / itp, s.ilc_lowpass_hz, 4)
+        phi = butterworth_filter(phi, 1.0 / itp, s.ilc_lowpass_hz, 4)
+    i0, i1 = int(mp.indices[0]), int(mp.indices[-1])
+    u = desired.times[i0:i1 + 1] - mp.times[0]
+    tt = u + offset
+    ok = (tt >= tg[0]) & (tt <= tg[-1])
+    u, tt, q_des = u[ok], tt[ok], desired.q[i0:i1 + 1][ok]
+    G = [_rows_at(tg, phi, tt)]
+    E = [q_des - _rows_at(tg, qg, tt)]
+    D = [q_des]
+    for _ in range(2):
+        G.append(np.gradient(G[-1], u, axis=0))
+        E.append(np.gradient(E[-1], u, axis=0))
+        D.append(np.gradient(D[-1], u, axis=0))
+    goals = (GOALS_PERCENT["pose"], GOALS_PERCENT["velocity"], GOALS_PERCENT["acceleration"])
+    frame_w = np.ones(len(u))
+    for tp in peak_times_s:
+        frame_w += s.ilc_peak_weight * np.exp(-0.5 * ((u - (tp - mp.times[0]))
+                                                      / s.ilc_peak_width_s) ** 2)
+    blocks = []
+    for r in range(3):
+        scale = float(np.sqrt(np.mean((D[r] - D[r].mean(axis=0)) ** 2))) * goals[r] / 100.0
+        wr = s.ilc_order_weights[r] / max(scale, 1e-12) ** 2
+        if wr > 0:
+            blocks.append((G[r], E[r], wr * frame_w))
+    free = np.ones(len(mp.q), dtype=bool)
+    free[[0, -1]] = False
+    delta = norm_optimal_step(blocks, free, s.ilc_lambda, s.ilc_mu)
+    return np.clip(s.ilc_gain * delta, -s.ilc_max_step_rad, s.ilc_max_step_rad)
 
 
 def program_from_tp(program, desired: Desired, name: str | None = None,
@@ -405,7 +521,8 @@ def run_metrics(trial, mapping_T_R_MC: Array, desired: Desired, mp: MotionProgra
         loads[name] = {"nmae_percent": round(errs[name]["mae_pct"], 3),
                        "error_at_peak_percent": round(errs[name]["error_at_peak_pct"], 3),
                        "peak_error_percent": round((ap - dp) / dp * 100.0, 3) if dp > 0
-                       else None}
+                       else None,
+                       "peak_time_s": round(float(errs[name]["peak_time"]), 6)}
     return {
         "points": len(mp.q),
         "programmed_s": round(float(mp.durations_s.sum()), 4),
@@ -454,6 +571,8 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
         m = measure(desired, mp, run_t, run_q, s, model)
         metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, verify_settings)
         metrics["learned_min_segment_ms"] = round(state.min_segment_s * 1e3, 2)
+        if not state.peak_times_s:
+            state.peak_times_s = tuple(v["peak_time_s"] for v in metrics["loads"].values())
         metrics["score"] = round(score(metrics), 4)
         it = Iteration(k, mp, run_t, run_q, metrics)
         out.append(it)

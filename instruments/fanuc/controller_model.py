@@ -269,9 +269,12 @@ def _ramp_integral(s: Array, T: float) -> Array:
     return np.where(s <= 0.0, 0.0, np.where(s <= T, s * s / (2.0 * T), s - 0.5 * T))
 
 
-def _progress(t_rel: Array, T: float, tau: float) -> tuple[Array, Array]:
+def filtered_progress(t_rel: ArrayLike, T: ArrayLike, tau: ArrayLike) -> tuple[Array, Array]:
     """Progress s ∈ [0, 1] and ds/dt (1/s) of a rectangular command of length T filtered by a
-    moving average of length tau, at times t_rel after the command start."""
+    moving average of length tau, at times t_rel after the command start (arrays broadcast:
+    e.g. frames (M, 1) against segments (K,); also the refinement's learning operator,
+    ``humrep_lab/program/ilc.py``)."""
+    t_rel, T, tau = (np.asarray(x, dtype=float) for x in (t_rel, T, tau))
     s = (_ramp_integral(t_rel, T) - _ramp_integral(t_rel - tau, T)) / tau
     r1 = np.clip(t_rel / T, 0.0, 1.0)
     r0 = np.clip((t_rel - tau) / T, 0.0, 1.0)
@@ -544,7 +547,7 @@ def _sample(segs: Sequence[_Segment], c: Array, T: Array, q0: Array, end: float,
         steps[i1] += delta
         if i1 <= i0:
             continue
-        sp, sd = _progress(times[i0:i1] - c[k], T[k], g.tau)
+        sp, sd = filtered_progress(times[i0:i1] - c[k], T[k], g.tau)
         if g.kind == "J":
             q[i0:i1] += sp[:, None] * delta
             qd[i0:i1] += sd[:, None] * delta
@@ -675,4 +678,5 @@ def simulate(program: TPProgram, *, start_joints_urdf: ArrayLike | None = None,
         achieved_duration_s=float(end), warnings=tuple(warn), settings=s)
 
 
-__all__ = ["ControllerModelError", "ControllerRun", "ControllerSettings", "simulate"]
+__all__ = ["ControllerModelError", "ControllerRun", "ControllerSettings", "filtered_progress",
+           "simulate"]

@@ -1,0 +1,140 @@
+"""The refinement's learning operator: the planner's controller model, linear in the waypoints.
+
+For J moves the controller model (``instruments/fanuc/controller_model.py``, steps 4, 5 and 7)
+moves the joints as ``q(t) = w_0 + Σ_{k≥1} (w_k − w_{k−1}) s_k(t)``: segment k's rectangular
+command on ``[a_k, b_k]`` (progress 0 → 1 towards waypoint ``w_k``) filtered by a moving average
+of length τ (:func:`~instruments.fanuc.controller_model.filtered_progress`), the segments
+superposed. For a fixed schedule ``(a_k, b_k)`` this is linear in the waypoints ``w`` (K, 6):
+
+    q(t) = Σ_k φ_k(t) w_k,   φ_0 = 1 − s_1,   φ_k = s_k − s_{k+1},   φ_{K−1} = s_{K−1}
+
+— hat functions at the waypoints smoothed by the filter, the same for every joint
+(:func:`waypoint_basis`). It is exact for the model as long as no speed or acceleration limit
+stretches a segment (then the schedule depends on ``w``; :func:`schedule_of_run` reads the
+schedule the model planned).
+
+**Norm-optimal update** (:func:`norm_optimal_step`; norm-optimal iterative learning control,
+Amann, Owens & Rogers 1996, in lifted form): with error ``e = desired − achieved`` on a set of
+frames (and optionally its time derivatives, blocks ``b``), the waypoint change ``Δ`` (K, 6)
+minimises
+
+    Σ_b ||W_b^½ (G_b Δ − E_b)||² + λ ||Δ||² + μ ||D Δ||²
+
+(``G_b`` the operator's rows for block b, ``D`` the first difference over the waypoints), the
+same normal equations for every joint. ``λ`` and ``μ`` are relative to the mean diagonal of
+``Σ_b G_bᵀ W_b G_b``, so they do not depend on the number of frames or on the units. On a plant
+equal to the model the error then evolves as ``e_{k+1} = (I − γ G L) e_k`` with the learning
+map ``L = (GᵀWG + λI + μDᵀD)⁻¹ GᵀW`` and the gain γ; on a plant with operator ``G_p`` as
+``(I − γ G_p L) e_k`` — convergent while the mismatch keeps the spectral radius of
+``I − γ L G_p`` below 1, which the regularisation and γ < 1 buy.
+
+Units: seconds, URDF rad. Nothing here reads a plant: the refinement builds the operator from
+the planner's filter length and the schedule it measured (pass times, learned gap).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from humrep_lab.errors import HumrepError
+from instruments.fanuc.controller_model import ControllerRun, filtered_progress
+
+Array = NDArray[np.float64]
+
+
+def waypoint_basis(t: ArrayLike, starts: ArrayLike, ends: ArrayLike, tau: ArrayLike) -> Array:
+    """Φ (M, K): the weight ``φ_k(t)`` of waypoint k in the joints at times ``t`` (M,), for the
+    K − 1 segments' command ``starts`` and ``ends`` (K − 1,) s and filter lengths ``tau`` (s,
+    scalar or (K − 1,)). Rows sum to 1 (the motion is an affine combination of waypoints)."""
+    t = np.asarray(t, dtype=float)
+    a = np.asarray(starts, dtype=float)
+    b = np.asarray(ends, dtype=float)
+    if a.ndim != 1 or a.shape != b.shape or len(a) < 1 or np.any(b < a):
+        raise HumrepError(f"waypoint_basis: expected starts <= ends, (K-1,) each, got "
+                          f"{a.shape} and {b.shape}")
+    T = np.maximum(b - a, 1e-12)
+    s, _ = filtered_progress(t[:, None] - a[None, :], T[None, :], np.broadcast_to(tau, a.shape))
+    phi = np.empty((len(t), len(a) + 1))
+    phi[:, 0] = 1.0 - s[:, 0]
+    phi[:, 1:-1] = s[:, :-1] - s[:, 1:]
+    phi[:, -1] = s[:, -1]
+    return phi
+
+
+def schedule_of_run(run: ControllerRun, first: int = 1) -> tuple[Array, Array, Array]:
+    """(starts, ends, tau) of motion lines ``first`` … of a controller-model run: the schedule
+    the model planned (after every stretch). ``first=1`` skips the replay's opening FINE move
+    onto ``P[1]`` (zero length); the waypoints are then ``run.targets_urdf[first - 1:]``."""
+    c = np.asarray(run.segment_start_times, dtype=float)[first:]
+    T = np.asarray(run.segment_command_s, dtype=float)[first:]
+    # ACC is not written by humrep's programs: every line has the ACC100 filter length
+    tau = np.full(len(c), run.settings.accel_time_s)
+    return c, c + T, tau
+
+
+def schedule_at(centres: ArrayLike, tau: float, gap: float = 0.0) -> tuple[Array, Array]:
+    """Command (starts, ends) (K − 1,) whose filtered motion passes waypoint k at ``centres[k]``
+    (K,) s: the filtered corner at waypoint k is symmetric about ``b_k + (g + τ)/2`` (the
+    command holds ``w_k`` for the gap ``g`` between segments, the moving average lags by
+    τ/2), so ``b_k = centre_k − (g + τ)/2`` and ``a_k = b_{k−1} + g`` (the gap at most half
+    the segment)."""
+    c = np.asarray(centres, dtype=float)
+    b = c - 0.5 * (gap + tau)
+    seg = np.diff(b)
+    a = b[:-1] + np.minimum(gap, 0.5 * seg)
+    return a, b[1:]
+
+
+def _first_difference(K: int) -> Array:
+    D = np.zeros((K - 1, K))
+    i = np.arange(K - 1)
+    D[i, i] = -1.0
+    D[i, i + 1] = 1.0
+    return D
+
+
+def learning_matrix(blocks: Sequence[tuple[Array, Array]], free: NDArray[np.bool_],
+                    lam: float = 0.0, mu: float = 0.0) -> Array:
+    """The learning map ``L`` (K, R) of :func:`norm_optimal_step` for ``blocks`` of
+    (operator G_b (R_b, K), row weights W_b (R_b,)), R = Σ R_b: ``Δ = L @ vstack(E_b)``;
+    rows of fixed waypoints (``~free``) are 0."""
+    free = np.asarray(free, dtype=bool)
+    K = len(free)
+    if not free.any():
+        return np.zeros((K, sum(len(w) for _, w in blocks)))
+    H = np.zeros((K, K))
+    for G, w in blocks:
+        if G.shape != (len(w), K):
+            raise HumrepError(f"norm_optimal_step: operator {G.shape} does not match "
+                              f"{len(w)} weights x {K} waypoints")
+        H += G.T @ (w[:, None] * G)
+    f = np.flatnonzero(free)
+    Hf = H[np.ix_(f, f)]
+    scale = float(np.mean(np.diag(Hf))) or 1.0
+    A = Hf + lam * scale * np.eye(len(f))
+    if mu > 0 and len(f) > 1:
+        # differences between consecutive free waypoints (the fixed ends do not move)
+        Df = _first_difference(len(f))
+        A += mu * scale * Df.T @ Df
+    rhs = np.hstack([G[:, f].T * w[None, :] for G, w in blocks])     # (|f|, R)
+    L = np.zeros((K, rhs.shape[1]))
+    L[f] = np.linalg.solve(A, rhs)
+    return L
+
+
+def norm_optimal_step(blocks: Sequence[tuple[Array, Array, Array]], free: NDArray[np.bool_],
+                      lam: float = 0.0, mu: float = 0.0) -> Array:
+    """Δ (K, J) minimising ``Σ_b ||W_b^½ (G_b Δ − E_b)||² + λ s ||Δ||² + μ s ||D Δ||²`` over
+    the ``free`` waypoints (others stay 0), for ``blocks`` of (operator G_b (R_b, K), errors
+    E_b (R_b, J), row weights W_b (R_b,)); ``s`` is the mean diagonal of ``Σ G_bᵀ W_b G_b``
+    over the free waypoints (module docstring)."""
+    L = learning_matrix([(G, w) for G, _, w in blocks], free, lam, mu)
+    E = np.vstack([np.asarray(E, dtype=float).reshape(len(w), -1) for _, E, w in blocks])
+    return L @ E
+
+
+__all__ = ["learning_matrix", "norm_optimal_step", "schedule_at", "schedule_of_run",
+           "waypoint_basis"]
