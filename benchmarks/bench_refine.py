@@ -10,6 +10,15 @@ the duration error (%), the loads' error at peak (%), and whether every goal was
 velocity 10 %, acceleration 15 %, duration 1 %, loads at peak 10 %) and in which iteration.
 Predictions on simulated plants, not measurements.
 
+Each cell is refined twice in the same run: with the defaults (``refine/...``: the norm-optimal
+update through the planner's controller model, ``RefineSettings.path_update="norm_optimal"``,
+model inversion while the tempo is off) and with the earlier pointwise update
+(``refine_pointwise/...``: 0.7 x each waypoint's own error, pass-time errors while the tempo is
+off). Every line also says how far the desired joint accelerations exceed the plant's joint
+acceleration limit (v_max / the plant's filter length; ground truth, for the benchmark's
+explanation only): ``desired_peak_acceleration_over_limit`` per joint over the whole trial and
+``at_load_peaks`` (the largest within ±50 ms of each desired load peak).
+
 ``--raw`` keeps the trials as they are (Gaussian smoothing only); by default they are first
 low-passed as the study's desired data were at capture (AADL: 4th-order Butterworth, 6 Hz, §2.1)
 — verification low-passes the *achieved* at 8 Hz and not the desired, so desired content above
@@ -29,6 +38,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, os.path.dirname(__file__))
 
 import bench_mapping
+import numpy as np
 from _common import emit
 
 from humrep_lab.mapping.sweep import map_toolframes
@@ -37,6 +47,8 @@ from humrep_lab.motion.activities import parse_activity
 from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
 from humrep_lab.program.motion_program import build_program, to_tp
 from humrep_lab.program.refine import Desired, RefineSettings, best_iteration, goals_met, refine
+from humrep_lab.robot.conventions import urdf_to_fanuc
+from humrep_lab.robot.model import m20ia
 from humrep_lab.verify.verification import AchievedJoints, verify
 from humrep_lab.verify.verify_kinetics import verification_loads
 from instruments.fanuc.controller_model import simulate
@@ -76,8 +88,18 @@ def main() -> None:
              perfect_replay_loads_error_at_peak_percent={
                  k: round(errs[k]["error_at_peak_pct"], 3)
                  for k in ("axial_force", "bending_moment", "torsional_moment")})
-        for seed in seeds:
+        qdd = urdf_to_fanuc(np.gradient(np.gradient(r.q, r.times, axis=0), r.times, axis=0))
+        peaks = [errs[k]["peak_time"] for k in ("axial_force", "bending_moment",
+                                                 "torsional_moment")]
+        near = np.zeros(len(r.times), dtype=bool)
+        for tp in peaks:
+            near |= np.abs(r.times - tp) <= 0.05
+        variants = {"refine": RefineSettings(iterations=3),
+                    "refine_pointwise": RefineSettings(iterations=3, path_update="pointwise",
+                                                       untimed_path="pass")}
+        for seed, (label, settings) in ((s, v) for s in seeds for v in variants.items()):
             plant = random_plant(seed).controller_settings()
+            limit = m20ia().limits.velocity / plant.accel_time_s   # the plant's (ground truth)
 
             def execute(p, plant=plant):
                 run = simulate(to_tp(p)[0], settings=plant)
@@ -85,19 +107,24 @@ def main() -> None:
 
             t0 = time.perf_counter()
             mp = build_program(r.times, r.q, r.T_EE_H, length, "BENCH")
-            its = refine(traj, r.T_R_MC, desired, mp, execute, RefineSettings(iterations=3))
+            its = refine(traj, r.T_R_MC, desired, mp, execute, settings)
             seconds_ = time.perf_counter() - t0
             met = [it.index for it in its if goals_met(it.metrics)]
             best = best_iteration(its)
-            emit(f"refine/{name}/plant{seed}", len(traj), seconds_,
+            emit(f"{label}/{name}/plant{seed}", len(traj), seconds_,
                  prefilter_hz=None if raw else 6.0,
                  plant=random_plant(seed).as_dict(),
+                 desired_peak_acceleration_over_limit={
+                     "all": [round(float(x), 3) for x in np.abs(qdd).max(axis=0) / limit],
+                     "at_load_peaks": [round(float(x), 3)
+                                       for x in np.abs(qdd[near]).max(axis=0) / limit]},
                  goals_met_at_iteration=met[0] if met else None,
                  kinematic_goals_met_at_iteration=next(
                      (it.index for it in its if it.metrics["kinematic_goals_met"]
                       and abs(it.metrics["duration_error_percent"]) <= 1.0), None),
                  best_iteration=best.index,
                  iterations=[{"points": it.metrics["points"],
+                              "path_update": it.metrics.get("path_update"),
                               "duration_error_percent": it.metrics["duration_error_percent"],
                               "nmae_percent": it.metrics["nmae_percent"],
                               "loads_error_at_peak_percent": {

@@ -20,16 +20,26 @@ One step (:func:`refine_step`), all in joint space, URDF rad, seconds:
    spacing exceeds the programmed one by more than the run's typical excess), the largest
    spacing it enforced is the *learned floor*; waypoints whose new segment would be shorter than
    that are dropped (segments merged), since the controller cannot follow them.
-3. **Path (ILC on the waypoints).** Each interior waypoint with a measured pass time
-   (optionally also the turnarounds, ``path_at_turnarounds``) moves by ``gain`` × (desired
-   joints − achieved joints), clipped per iteration, pre-compensating the corner cutting of
-   blending and the filter's attenuation. The achieved joints are taken at the waypoint's
-   recorded time plus the delay once the run's tempo is within 2 % (what verification
-   compares), before that at its pass time (cross-track). First and last waypoints stay exact
-   (the replay starts and ends at rest on the mapped poses).
+3. **Path (ILC on the waypoints).** Once the run's tempo is within 2 %, the **norm-optimal
+   update** (:func:`norm_optimal_path`, ``program/ilc.py``): the error ``desired − achieved``
+   of every mapped frame on the verification's time base (recorded time + the delay), both
+   low-passed at 8 Hz as verification filters the achieved, in joint position, velocity and
+   acceleration (each over its goal × the desired's RMS; frames near the desired loads' peaks
+   weighted more), is mapped to a waypoint change through the operator of the *planner's*
+   controller model — hat functions at the waypoints' recorded times smoothed by its 96 ms
+   moving average, with the gap between segments the run showed — regularised (``ilc_lambda``)
+   and scaled by ``ilc_gain`` < 1 against the plant/planner mismatch. While the tempo is still
+   off (the time-aligned error is mostly lag) the same update runs against the planner
+   model's own prediction of the program (model inversion: it pre-compensates the filter's
+   attenuation without a run). ``path_update="pointwise"`` keeps the earlier update: each
+   interior waypoint moves by ``path_gain`` × its own error (at the pass times while the
+   tempo is off), at most 3° per iteration. First and last waypoints stay exact (the replay
+   starts and ends at rest on the mapped poses).
 
 :func:`refine` iterates program → run (any ``execute`` callable, e.g. a plant) → metrics →
-program, and stops when every goal is met or after ``iterations`` refinements.
+program, and stops when every goal is met or after ``iterations`` refinements; a worse
+iteration (kinematic :func:`score`) is not built upon, and :func:`best_iteration` keeps the
+one with the lowest :func:`goal_score` (every goal, the loads' error at peak included).
 """
 
 from __future__ import annotations
@@ -106,6 +116,8 @@ class RefineSettings:
     """The waypoints' update while the run's tempo is still off (the time-aligned error is
     mostly lag): ``"pass"`` — ``path_gain`` × the error at the pass times; ``"planner"`` —
     the norm-optimal update against the planner model's own prediction (model inversion)."""
+    inverse_gain: float = 0.8
+    """Fraction of the model-inversion change applied (``untimed_path="planner"``)."""
     ilc_gain: float = 0.8
     """Fraction γ of the norm-optimal change applied (< 1: room for the plant/planner
     mismatch)."""
@@ -124,6 +136,9 @@ class RefineSettings:
     this, width ``ilc_peak_width_s``): the loads' error at peak is a single frame's."""
     ilc_peak_width_s: float = 0.03
     ilc_max_step_rad: float = float(np.radians(5.0))
+    learn_on_loads: bool = False
+    """Which score decides whether an iteration is built upon: the kinematic ``score``
+    (False) or the ``goal_score`` with the loads' error at peak (True)."""
     """Largest norm-optimal waypoint change per iteration and joint (rad)."""
 
     def __post_init__(self) -> None:
@@ -131,6 +146,21 @@ class RefineSettings:
             raise HumrepError(f"iterations: expected >= 0, got {self.iterations}")
         if not (0 < self.timing_gain <= 1.5 and 0 <= self.path_gain <= 1.5):
             raise HumrepError("timing_gain in (0, 1.5] and path_gain in [0, 1.5] expected")
+        if self.path_update not in ("norm_optimal", "pointwise") or \
+                self.untimed_path not in ("planner", "pass"):
+            raise HumrepError(f"path_update 'norm_optimal' or 'pointwise' and untimed_path "
+                              f"'planner' or 'pass' expected, got {self.path_update!r}, "
+                              f"{self.untimed_path!r}")
+        if not (0 < self.ilc_gain <= 1.5 and 0 < self.inverse_gain <= 1.5
+                and self.ilc_lambda >= 0 and self.ilc_mu >= 0 and self.ilc_peak_weight >= 0
+                and self.ilc_peak_width_s > 0 and self.ilc_max_step_rad > 0
+                and len(self.ilc_order_weights) == 3 and min(self.ilc_order_weights) >= 0):
+            raise HumrepError("ilc_gain and inverse_gain in (0, 1.5], ilc_lambda, ilc_mu, "
+                              "ilc_peak_weight, ilc_order_weights (3) >= 0, ilc_peak_width_s "
+                              "and ilc_max_step_rad > 0 expected")
+        if self.ilc_lowpass_hz is not None and not self.ilc_lowpass_hz > 0:
+            raise HumrepError(f"ilc_lowpass_hz: expected > 0 Hz or None, got "
+                              f"{self.ilc_lowpass_hz}")
         if self.path_error not in ("time", "pass") or not 0 <= self.time_path_tempo < 0.5:
             raise HumrepError(f"path_error 'time' or 'pass' and time_path_tempo in [0, 0.5) "
                               f"expected, got {self.path_error!r}, {self.time_path_tempo}")
@@ -341,10 +371,15 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     if not s.path_at_turnarounds:
         dq[~m.reliable] = 0.0
     if timed and s.path_update == "norm_optimal" and m.run_t is not None:
+        kind = "norm_optimal"
         step = norm_optimal_path(desired, mp, m, s, peak_times_s=state.peak_times_s)
     elif not timed and s.untimed_path == "planner":
-        step = norm_optimal_path(desired, mp, None, s, peak_times_s=state.peak_times_s)
+        kind = "planner_inverse"
+        step = norm_optimal_path(desired, mp, None,
+                                 dataclasses.replace(s, ilc_gain=s.inverse_gain),
+                                 peak_times_s=state.peak_times_s)
     else:
+        kind = "pointwise_time" if timed else "pointwise_pass"
         step = np.clip(s.path_gain * dq, -s.max_step_rad, s.max_step_rad)
     q_new = mp.q + step
     # merge segments the controller cannot follow (shorter than the learned floor)
@@ -355,6 +390,7 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     ps = dataclasses.replace(mp.settings, min_segment_s=state.min_segment_s)
     T_R_H = fk(model, desired.q, desired.T_EE_H)
     state.history.append({"min_segment_s": state.min_segment_s, "points": len(idx),
+                          "path_update": kind,
                           "dropped": int(len(mp.indices) - len(idx)),
                           "excess_ms": round(excess * 1e3, 3)})
     return time_program(desired.times, desired.q, T_R_H, idx, desired.T_EE_H,
@@ -495,6 +531,14 @@ def score(metrics: dict) -> float:
     return float(max(r))
 
 
+def goal_score(metrics: dict) -> float:
+    """The worst ratio of any error to its goal, the loads' error at peak (over 10 %)
+    included (<= 1: every goal met): what :func:`best_iteration` chooses on."""
+    loads = [abs(v["error_at_peak_percent"]) / LOAD_GOAL_PERCENT
+             for v in metrics["loads"].values()]
+    return float(max([score(metrics), *loads]))
+
+
 def goals_met(metrics: dict) -> bool:
     """Every kinematic goal, the duration within 1 % and the peak loads within 10 %."""
     return bool(metrics["kinematic_goals_met"]
@@ -574,14 +618,18 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
         if not state.peak_times_s:
             state.peak_times_s = tuple(v["peak_time_s"] for v in metrics["loads"].values())
         metrics["score"] = round(score(metrics), 4)
+        metrics["goal_score"] = round(goal_score(metrics), 4)
+        if k > 0:       # how this iteration's waypoints were learned from the previous runs
+            metrics["path_update"] = state.history[-1]["path_update"]
         it = Iteration(k, mp, run_t, run_q, metrics)
         out.append(it)
         if on_iteration is not None:
             on_iteration(it)
         if goals_met(metrics) or k == settings.iterations:
             break
-        if best is None or metrics["score"] < best[0]:
-            best = (metrics["score"], mp, m)
+        key = metrics["goal_score" if s.learn_on_loads else "score"]
+        if best is None or key < best[0]:
+            best = (key, mp, m)
         else:     # worse than the best so far: learn again from the best, more cautiously
             s = dataclasses.replace(s, timing_gain=0.5 * s.timing_gain,
                                     path_gain=0.5 * s.path_gain)
@@ -590,8 +638,9 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
 
 
 def best_iteration(iterations: list[Iteration]) -> Iteration:
-    """The iteration with the lowest :func:`score` (the program to keep)."""
-    return min(iterations, key=lambda it: it.metrics["score"])
+    """The iteration with the lowest :func:`goal_score` (the program to keep: the goal asks
+    for the loads at peak too), ties broken by the kinematic :func:`score`."""
+    return min(iterations, key=lambda it: (goal_score(it.metrics), it.metrics["score"]))
 
 
 __all__ = ["DURATION_GOAL_PERCENT", "LOAD_GOAL_PERCENT", "Desired", "Iteration", "Measurement",

@@ -96,6 +96,7 @@ def run_refine(args: argparse.Namespace) -> int:
         RefineSettings,
         RefineState,
         best_iteration,
+        goal_score,
         goals_met,
         measure,
         refine,
@@ -142,9 +143,12 @@ def run_refine(args: argparse.Namespace) -> int:
         m = measure(desired, mp, run_t, run_q, settings)
         metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, vsettings)
         metrics["score"] = round(score(metrics), 4)
+        metrics["goal_score"] = round(goal_score(metrics), 4)
         _write_iteration(out, 0, mp, run_t, run_q, metrics)
         rows.append({"iteration": 0, **metrics})
-        nxt = refine_step(desired, mp, m, RefineState(mp.settings.min_segment), settings)
+        state = RefineState(mp.settings.min_segment, peak_times_s=tuple(
+            v["peak_time_s"] for v in metrics["loads"].values()))
+        nxt = refine_step(desired, mp, m, state, settings)
         _write_iteration(out, 1, nxt)
         best_index, ok = 0, goals_met(metrics)
         executed_on = f"run {args.achieved}"
@@ -158,7 +162,8 @@ def run_refine(args: argparse.Namespace) -> int:
             "goals_met": ok,
             "iterations": [{k: r[k] for k in ("iteration", "points", "nmae_percent",
                                               "duration_error_percent", "tempo_error_percent",
-                                              "loads", "score")} for r in rows]}
+                                              "loads", "score", "goal_score")}
+                           for r in rows]}
     if args.json:
         print(json.dumps(line))
     else:

@@ -4,6 +4,7 @@ replay that fails, and ``humrep program refine``."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -132,3 +133,84 @@ def test_refine_settings_reject_an_unknown_path_error():
     with pytest.raises(HumrepError, match="path_error"):
         RefineSettings(path_error="cross")
     assert RefineSettings().path_error == "time"
+
+
+def test_refinement_sees_the_plant_only_through_its_runs(setup):
+    """Replay: a second refinement whose ``execute`` hands back the first one's recorded runs
+    (no plant object exists in it) makes the same programs and metrics — the refinement learns
+    from the runs alone."""
+    trial, desired, mp = setup
+    recorded: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    on_plant = _on(PLANT.controller_settings())
+
+    def execute(p):
+        t, q = on_plant(p)
+        recorded.append((p.q.copy(), t, q))
+        return t, q
+
+    first = refine(trial, np.eye(4), desired, mp, execute)
+    calls = iter(recorded)
+
+    def replay(p):
+        q_prog, t, q = next(calls)
+        np.testing.assert_array_equal(p.q, q_prog)          # the same program as before
+        return t, q
+
+    second = refine(trial, np.eye(4), desired, mp, replay)
+    assert [it.metrics for it in second] == [it.metrics for it in first]
+
+
+def test_refine_settings_reject_unknown_updates():
+    from humrep_lab.errors import HumrepError
+    from humrep_lab.program.refine import RefineSettings
+
+    with pytest.raises(HumrepError, match="path_update"):
+        RefineSettings(path_update="dense")
+    with pytest.raises(HumrepError, match="untimed_path"):
+        RefineSettings(untimed_path="guess")
+    with pytest.raises(HumrepError, match="ilc_gain"):
+        RefineSettings(ilc_gain=0.0)
+
+
+REALDATA = Path("/work/shared/realdata/pyomeca-boxlift/markers_analogs.c3d")
+
+
+@pytest.mark.skipif(not REALDATA.exists(), reason="real motion data not available")
+@pytest.mark.timeout(300)
+def test_norm_optimal_update_beats_the_pointwise_one_on_a_real_trial():
+    """The pyomeca box lift (3 s, low-passed at 6 Hz as the study's desired data, Gaussian
+    smoothed), one tool frame, on three drawn plants: the best iteration's acceleration nMAE
+    and worst load error at peak are lower with the norm-optimal update through the planner's
+    model than with today's pointwise update (0.7 x the waypoint's own error)."""
+    from humrep_lab.geometry import make_pose
+    from humrep_lab.mapping.optimize import map_trajectory
+    from humrep_lab.motion.io import read_trajectory
+    from humrep_lab.motion.kinematics import resample
+    from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
+    from humrep_lab.program.refine import RefineSettings, best_iteration
+    from instruments.fanuc.plant import random_plant
+
+    traj = resample(read_trajectory(REALDATA, side="right"), 200.0)
+    keep = traj.times - traj.times[0] <= 3.0 + 1e-9
+    traj = traj.replace(times=traj.times[keep], T_lab_humerus=traj.T_lab_humerus[keep],
+                        T_lab_thorax=None if traj.T_lab_thorax is None
+                        else traj.T_lab_thorax[keep], events={}, activity="JL")
+    traj = smooth_gaussian(smooth_butterworth(traj, 6.0, 4))
+    length = traj.humerus_length_or_default
+    r = map_trajectory(traj.times, traj.T_lab_humerus, make_pose(np.eye(3), [0, 0, 0.25]))
+    desired = Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
+    mp = build_program(r.times, r.q, r.T_EE_H, length, "BOXLIFT")
+
+    def worst(m):
+        n = m["nmae_percent"]
+        return (max(n["linear_acceleration"], n["angular_acceleration"]),
+                max(abs(v["error_at_peak_percent"]) for v in m["loads"].values()))
+
+    for seed in (1, 2, 3):
+        execute = _on(random_plant(seed).controller_settings())
+        old = best_iteration(refine(traj, r.T_R_MC, desired, mp, execute, RefineSettings(
+            path_update="pointwise", untimed_path="pass"))).metrics
+        new = best_iteration(refine(traj, r.T_R_MC, desired, mp, execute)).metrics
+        (acc_old, load_old), (acc_new, load_new) = worst(old), worst(new)
+        assert acc_new < acc_old and load_new < load_old, (seed, worst(old), worst(new))
+        assert abs(new["duration_error_percent"]) <= 1.0
