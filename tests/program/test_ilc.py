@@ -5,6 +5,7 @@ theory gives."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -118,4 +119,4 @@ def test_norm_optimal_update_converges_on_a_linear_filter_plant_at_the_theorys_r
     predicted = np.linalg.norm(np.linalg.matrix_power(M, 5) @ e0)
     assert errors[-1] == pytest.approx(predicted, rel=1e-3, abs=1e-7)
     assert errors[-1] < 0.5 * errors[0]
-    assert all(x1 < x0 for x0, x1 in zip(errors, errors[1:], strict=False))
+    assert all(x1 < x0 for x0, x1 in itertools.pairwise(errors))
