@@ -136,6 +136,12 @@ class RefineSettings:
     this, width ``ilc_peak_width_s``): the loads' error at peak is a single frame's."""
     ilc_peak_width_s: float = 0.03
     ilc_max_step_rad: float = float(np.radians(5.0))
+    spacing_floor: bool = True
+    """The line time bounds a segment's *spacing* (programmed time + the time the controller
+    adds to every segment, learned from the run): the programmed floor is the spacing floor
+    less that time (at least one ITP period). False: the planner's line time bounds the
+    programmed time itself until a floor is learned (on a plant that adds 15 ms per CNT point
+    that dropped half the waypoints)."""
     learn_on_loads: bool = False
     """Which score decides whether an iteration is built upon: the kinematic ``score``
     (False) or the ``goal_score`` with the loads' error at peak (True)."""
@@ -322,6 +328,9 @@ class RefineState:
 
     min_segment_s: float
     history: list[dict] = field(default_factory=list)
+    spacing_floor_s: float | None = None
+    """The smallest spacing (programmed time + the time the controller adds) it follows, s:
+    the learned floor, else the initial ``min_segment_s`` (the planner's line time)."""
     peak_times_s: tuple[float, ...] = ()
     """Recorded times (s, the desired's clock) of the desired loads' peaks (from the
     verification of the first run), where the norm-optimal update weighs the error more."""
@@ -355,9 +364,15 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     model = model or m20ia()
     s = settings
     excess = max(m.typical_excess_s, 0.0)
-    # learned floor on programmed segments: the spacing the controller enforced, less the
-    # excess it adds to every segment
-    if np.isfinite(m.floor_s):
+    # floor on programmed segments: the spacing the controller enforces (the learned floor,
+    # else the planner's line time), less the time it adds to every segment
+    if s.spacing_floor:
+        if state.spacing_floor_s is None:
+            state.spacing_floor_s = state.min_segment_s
+        if np.isfinite(m.floor_s):
+            state.spacing_floor_s = max(state.spacing_floor_s, m.floor_s)
+        state.min_segment_s = max(mp.settings.itp_s, state.spacing_floor_s - excess)
+    elif np.isfinite(m.floor_s):
         state.min_segment_s = max(state.min_segment_s, m.floor_s - excess)
     C = np.concatenate([[0.0], np.cumsum(mp.durations_s)])
     C_new = C - s.timing_gain * (m.timing_error_s - m.timing_error_s[0])
