@@ -142,6 +142,9 @@ class RefineSettings:
     less that time (at least one ITP period). False: the planner's line time bounds the
     programmed time itself until a floor is learned (on a plant that adds 15 ms per CNT point
     that dropped half the waypoints)."""
+    ilc_verification_offset: bool = True
+    """Compare on the delay verification aligned the run with (what the metrics see), not the
+    median pass-time delay the timing learns from."""
     learn_on_loads: bool = False
     """Which score decides whether an iteration is built upon: the kinematic ``score``
     (False) or the ``goal_score`` with the loads' error at peak (True)."""
@@ -209,6 +212,9 @@ class Measurement:
     """The run itself: times (M,) s on the run's clock and joints ``run_q`` (M, 6) URDF rad
     (the norm-optimal path update compares every frame, not only the waypoints)."""
     run_q: Array | None = None
+    compared_offset_s: float | None = None
+    """The delay verification aligned the run with (recorded time of ``mp.times[0]`` → run
+    clock), once the run was scored: the time base the norm-optimal update compares on."""
 
     @property
     def tempo(self) -> float:
@@ -445,7 +451,9 @@ def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None
     if m is not None:
         assert m.run_t is not None and m.run_q is not None
         run_t = np.asarray(m.run_t, dtype=float)
-        offset, gap = m.offset_s, max(m.typical_excess_s, 0.0)
+        offset = m.offset_s if m.compared_offset_s is None or not s.ilc_verification_offset \
+            else m.compared_offset_s
+        gap = max(m.typical_excess_s, 0.0)
         tg = np.arange(run_t[0], run_t[-1] + 1e-9, itp)
     else:
         offset, gap = 0.0, 0.0
@@ -592,6 +600,7 @@ def run_metrics(trial, mapping_T_R_MC: Array, desired: Desired, mp: MotionProgra
         "nmae_percent": {v: round(x["magnitude_of_difference"], 3)
                          for v, x in res.nmae_percent.items()},
         "tempo_error_percent": round(res.tempo.error_percent, 3) if res.tempo else None,
+        "alignment_offset_s": round(float(res.alignment.offset_s), 6),
         "kinematic_goals_met": bool(all(res.passed.values())),
         "verification_passed": bool(res.all_passed),
         "loads": loads,
@@ -632,6 +641,10 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
         metrics["learned_min_segment_ms"] = round(state.min_segment_s * 1e3, 2)
         if not state.peak_times_s:
             state.peak_times_s = tuple(v["peak_time_s"] for v in metrics["loads"].values())
+        # verification maps desired time t to run time offset + t; mp.times[0] is 0 on the
+        # refinement's recorded time base
+        m = dataclasses.replace(m, compared_offset_s=metrics["alignment_offset_s"]
+                                + float(mp.times[0]))
         metrics["score"] = round(score(metrics), 4)
         metrics["goal_score"] = round(goal_score(metrics), 4)
         if k > 0:       # how this iteration's waypoints were learned from the previous runs
