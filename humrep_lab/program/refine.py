@@ -118,9 +118,11 @@ class RefineSettings:
     the norm-optimal update against the planner model's own prediction (model inversion)."""
     inverse_gain: float = 0.8
     """Fraction of the model-inversion change applied (``untimed_path="planner"``)."""
-    ilc_gain: float = 0.8
-    """Fraction γ of the norm-optimal change applied (< 1: room for the plant/planner
-    mismatch)."""
+    ilc_gain: float = 1.0
+    """Fraction γ of the norm-optimal change applied. The robustness to the plant/planner
+    mismatch comes from ``ilc_lambda`` and from not building on a worse iteration (which
+    halves the gains); measured on the four real trials x plants 1-3 and 4-6, 1.0 met every
+    goal on one cell more than 0.8 on each set."""
     ilc_lambda: float = 0.3
     """Norm-optimal weight on the size of the change (relative, see ``program/ilc.py``)."""
     ilc_mu: float = 0.0
@@ -660,7 +662,9 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
             best = (key, mp, m)
         else:     # worse than the best so far: learn again from the best, more cautiously
             s = dataclasses.replace(s, timing_gain=0.5 * s.timing_gain,
-                                    path_gain=0.5 * s.path_gain)
+                                    path_gain=0.5 * s.path_gain,
+                                    ilc_gain=0.5 * s.ilc_gain,
+                                    inverse_gain=0.5 * s.inverse_gain)
         mp = refine_step(desired, best[1], best[2], state, s, model)
     return out
 
