@@ -302,10 +302,13 @@ def _fit_spacing(D: Array, a: Array) -> tuple[float, float]:
     """Identify, from programmed durations ``D`` and achieved spacings ``a`` (s), the model
     ``a = max(F, D + g)``: the time ``g`` the controller adds to every segment (blending, CNT
     gaps) and the spacing floor ``F`` it enforces (line processing); least absolute deviations
-    over a grid (1 ms). ``F`` is NaN when no segment is limited by it."""
+    over a grid (1 ms), ``g >= 0`` (a controller does not run segments faster than
+    programmed: a negative fit is pass-time noise, and it once inflated ``F`` to 39 ms on a
+    26 ms plant, dropping a third of the jog's waypoints). ``F`` is NaN when no segment is
+    limited by it."""
     if len(D) < 3:
         return 0.0, float("nan")
-    gs = np.arange(-0.010, 0.060, 0.001)
+    gs = np.arange(0.0, 0.060, 0.001)
     Fs = np.arange(0.0, 0.120, 0.001)
     pred = np.maximum(Fs[:, None, None], D[None, None, :] + gs[None, :, None])
     cost = np.sum(np.abs(a[None, None, :] - pred), axis=2)
