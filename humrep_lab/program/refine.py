@@ -116,6 +116,10 @@ class RefineSettings:
     """The waypoints' update while the run's tempo is still off (the time-aligned error is
     mostly lag): ``"pass"`` — ``path_gain`` × the error at the pass times; ``"planner"`` —
     the norm-optimal update against the planner model's own prediction (model inversion)."""
+    inverse_always: bool = False
+    """Model inversion on every refinement whose run is off tempo; False: only on the first
+    (later off-tempo runs get the pointwise pass-time update: where the plant's acceleration
+    limit stretches the pre-compensated program, the inversion would keep it off tempo)."""
     inverse_gain: float = 0.8
     """Fraction of the model-inversion change applied (``untimed_path="planner"``)."""
     ilc_gain: float = 1.0
@@ -399,7 +403,7 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     if timed and s.path_update == "norm_optimal" and m.run_t is not None:
         kind = "norm_optimal"
         step = norm_optimal_path(desired, mp, m, s, peak_times_s=state.peak_times_s)
-    elif not timed and s.untimed_path == "planner":
+    elif not timed and s.untimed_path == "planner" and (s.inverse_always or not state.history):
         kind = "planner_inverse"
         step = norm_optimal_path(desired, mp, None,
                                  dataclasses.replace(s, ilc_gain=s.inverse_gain),
