@@ -677,9 +677,16 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
 
 
 def best_iteration(iterations: list[Iteration]) -> Iteration:
-    """The iteration with the lowest :func:`goal_score` (the program to keep: the goal asks
-    for the loads at peak too), ties broken by the kinematic :func:`score`."""
-    return min(iterations, key=lambda it: (goal_score(it.metrics), it.metrics["score"]))
+    """The program to keep: among the iterations meeting the study's kinematic goals and the
+    duration within 1 % if any, else among all, the one with the lowest :func:`goal_score`
+    (the goal asks for the loads at peak too); ties broken by :func:`score`."""
+    def key(it: Iteration) -> tuple[bool, float, float]:
+        m = it.metrics
+        kinematic = m["kinematic_goals_met"] and abs(m["duration_error_percent"]) \
+            <= DURATION_GOAL_PERCENT
+        return (not kinematic, goal_score(m), m["score"])
+
+    return min(iterations, key=key)
 
 
 __all__ = ["DURATION_GOAL_PERCENT", "LOAD_GOAL_PERCENT", "Desired", "Iteration", "Measurement",
