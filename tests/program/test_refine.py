@@ -4,7 +4,6 @@ replay that fails, and ``humrep program refine``."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -172,12 +171,8 @@ def test_refine_settings_reject_unknown_updates():
         RefineSettings(ilc_gain=0.0)
 
 
-REALDATA = Path("/work/shared/realdata/pyomeca-boxlift/markers_analogs.c3d")
-
-
-@pytest.mark.skipif(not REALDATA.exists(), reason="real motion data not available")
 @pytest.mark.timeout(300)
-def test_norm_optimal_update_beats_the_pointwise_one_on_a_real_trial():
+def test_norm_optimal_update_beats_the_pointwise_one_on_a_real_trial(realdata):
     """The pyomeca box lift (3 s, low-passed at 6 Hz as the study's desired data, Gaussian
     smoothed), one tool frame, on three drawn plants: the best iteration's acceleration nMAE
     is lower on every plant, and the worst load error at peak lower over the plants, with the
@@ -191,7 +186,10 @@ def test_norm_optimal_update_beats_the_pointwise_one_on_a_real_trial():
     from humrep_lab.program.refine import RefineSettings, best_iteration
     from instruments.fanuc.plant import random_plant
 
-    traj = resample(read_trajectory(REALDATA, side="right"), 200.0)
+    path = realdata / "pyomeca-boxlift" / "markers_analogs.c3d"
+    if not path.is_file():
+        pytest.skip(f"{path} not found")
+    traj = resample(read_trajectory(path, side="right"), 200.0)
     keep = traj.times - traj.times[0] <= 3.0 + 1e-9
     traj = traj.replace(times=traj.times[keep], T_lab_humerus=traj.T_lab_humerus[keep],
                         T_lab_thorax=None if traj.T_lab_thorax is None
