@@ -20,16 +20,26 @@ One step (:func:`refine_step`), all in joint space, URDF rad, seconds:
    spacing exceeds the programmed one by more than the run's typical excess), the largest
    spacing it enforced is the *learned floor*; waypoints whose new segment would be shorter than
    that are dropped (segments merged), since the controller cannot follow them.
-3. **Path (ILC on the waypoints).** Each interior waypoint with a measured pass time
-   (optionally also the turnarounds, ``path_at_turnarounds``) moves by ``gain`` × (desired
-   joints − achieved joints), clipped per iteration, pre-compensating the corner cutting of
-   blending and the filter's attenuation. The achieved joints are taken at the waypoint's
-   recorded time plus the delay once the run's tempo is within 2 % (what verification
-   compares), before that at its pass time (cross-track). First and last waypoints stay exact
-   (the replay starts and ends at rest on the mapped poses).
+3. **Path (ILC on the waypoints).** Once the run's tempo is within 2 %, the **norm-optimal
+   update** (:func:`norm_optimal_path`, ``program/ilc.py``): the error ``desired − achieved``
+   of every mapped frame on the verification's time base (recorded time + the delay), both
+   low-passed at 8 Hz as verification filters the achieved, in joint position, velocity and
+   acceleration (each over its goal × the desired's RMS; frames near the desired loads' peaks
+   weighted more), is mapped to a waypoint change through the operator of the *planner's*
+   controller model — hat functions at the waypoints' recorded times smoothed by its 96 ms
+   moving average, with the gap between segments the run showed — regularised (``ilc_lambda``)
+   and scaled by ``ilc_gain`` < 1 against the plant/planner mismatch. While the tempo is still
+   off (the time-aligned error is mostly lag) the same update runs against the planner
+   model's own prediction of the program (model inversion: it pre-compensates the filter's
+   attenuation without a run). ``path_update="pointwise"`` keeps the earlier update: each
+   interior waypoint moves by ``path_gain`` × its own error (at the pass times while the
+   tempo is off), at most 3° per iteration. First and last waypoints stay exact (the replay
+   starts and ends at rest on the mapped poses).
 
 :func:`refine` iterates program → run (any ``execute`` callable, e.g. a plant) → metrics →
-program, and stops when every goal is met or after ``iterations`` refinements.
+program, and stops when every goal is met or after ``iterations`` refinements; a worse
+iteration (kinematic :func:`score`) is not built upon, and :func:`best_iteration` keeps the
+one with the lowest :func:`goal_score` (every goal, the loads' error at peak included).
 """
 
 from __future__ import annotations
@@ -97,11 +107,75 @@ class RefineSettings:
     """A segment counts as stretched by the controller when its achieved spacing exceeds the
     programmed one by this much more than the run's median excess (half an ITP period)."""
 
+    path_update: str = "norm_optimal"
+    """How the waypoints learn from the time-aligned error: ``"norm_optimal"`` — the
+    norm-optimal update through the planner's controller model (every frame's error in
+    position, velocity and acceleration, :func:`norm_optimal_path`); ``"pointwise"`` — each
+    waypoint moves by ``path_gain`` × its own error."""
+    untimed_path: str = "planner"
+    """The waypoints' update while the run's tempo is still off (the time-aligned error is
+    mostly lag): ``"pass"`` — ``path_gain`` × the error at the pass times; ``"planner"`` —
+    the norm-optimal update against the planner model's own prediction (model inversion)."""
+    inverse_always: bool = False
+    """Model inversion on every refinement whose run is off tempo; False: only on the first
+    (later off-tempo runs get the pointwise pass-time update: where the plant's acceleration
+    limit stretches the pre-compensated program, the inversion would keep it off tempo)."""
+    inverse_gain: float = 0.8
+    """Fraction of the model-inversion change applied (``untimed_path="planner"``)."""
+    ilc_gain: float = 1.0
+    """Fraction γ of the norm-optimal change applied. The robustness to the plant/planner
+    mismatch comes from ``ilc_lambda`` and from not building on a worse iteration (which
+    halves the gains); measured on the four real trials x plants 1-3 and 4-6, 1.0 met every
+    goal on one cell more than 0.8 on each set."""
+    ilc_lambda: float = 0.3
+    """Norm-optimal weight on the size of the change (relative, see ``program/ilc.py``)."""
+    ilc_mu: float = 0.0
+    """Norm-optimal weight on the difference of consecutive changes (relative)."""
+    ilc_order_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Weights of the position, velocity and acceleration errors, each relative to its goal
+    (5, 10, 15 %) times the desired joints' RMS of that derivative."""
+    ilc_lowpass_hz: float | None = 8.0
+    """Low-pass of the achieved joints and of the operator before comparing (verification
+    low-passes the achieved at 8 Hz)."""
+    ilc_peak_weight: float = 5.0
+    """Extra weight of the frames near the desired loads' peaks (Gaussian bump of height
+    this, width ``ilc_peak_width_s``): the loads' error at peak is a single frame's."""
+    ilc_peak_width_s: float = 0.03
+    ilc_max_step_rad: float = float(np.radians(5.0))
+    spacing_floor: bool = True
+    """The line time bounds a segment's *spacing* (programmed time + the time the controller
+    adds to every segment, learned from the run): the programmed floor is the spacing floor
+    less that time (at least one ITP period). False: the planner's line time bounds the
+    programmed time itself until a floor is learned (on a plant that adds 15 ms per CNT point
+    that dropped half the waypoints)."""
+    ilc_verification_offset: bool = True
+    """Compare on the delay verification aligned the run with (what the metrics see), not the
+    median pass-time delay the timing learns from."""
+    learn_on_loads: bool = False
+    """Which score decides whether an iteration is built upon: the kinematic ``score``
+    (False) or the ``goal_score`` with the loads' error at peak (True)."""
+    """Largest norm-optimal waypoint change per iteration and joint (rad)."""
+
     def __post_init__(self) -> None:
         if self.iterations < 0:
             raise HumrepError(f"iterations: expected >= 0, got {self.iterations}")
         if not (0 < self.timing_gain <= 1.5 and 0 <= self.path_gain <= 1.5):
             raise HumrepError("timing_gain in (0, 1.5] and path_gain in [0, 1.5] expected")
+        if self.path_update not in ("norm_optimal", "pointwise") or \
+                self.untimed_path not in ("planner", "pass"):
+            raise HumrepError(f"path_update 'norm_optimal' or 'pointwise' and untimed_path "
+                              f"'planner' or 'pass' expected, got {self.path_update!r}, "
+                              f"{self.untimed_path!r}")
+        if not (0 < self.ilc_gain <= 1.5 and 0 < self.inverse_gain <= 1.5
+                and self.ilc_lambda >= 0 and self.ilc_mu >= 0 and self.ilc_peak_weight >= 0
+                and self.ilc_peak_width_s > 0 and self.ilc_max_step_rad > 0
+                and len(self.ilc_order_weights) == 3 and min(self.ilc_order_weights) >= 0):
+            raise HumrepError("ilc_gain and inverse_gain in (0, 1.5], ilc_lambda, ilc_mu, "
+                              "ilc_peak_weight, ilc_order_weights (3) >= 0, ilc_peak_width_s "
+                              "and ilc_max_step_rad > 0 expected")
+        if self.ilc_lowpass_hz is not None and not self.ilc_lowpass_hz > 0:
+            raise HumrepError(f"ilc_lowpass_hz: expected > 0 Hz or None, got "
+                              f"{self.ilc_lowpass_hz}")
         if self.path_error not in ("time", "pass") or not 0 <= self.time_path_tempo < 0.5:
             raise HumrepError(f"path_error 'time' or 'pass' and time_path_tempo in [0, 0.5) "
                               f"expected, got {self.path_error!r}, {self.time_path_tempo}")
@@ -140,6 +214,13 @@ class Measurement:
     q_at_time: Array | None = None
     """The achieved joints (K, 6) at each waypoint's recorded time plus the delay (the time
     base verification compares on)."""
+    run_t: Array | None = None
+    """The run itself: times (M,) s on the run's clock and joints ``run_q`` (M, 6) URDF rad
+    (the norm-optimal path update compares every frame, not only the waypoints)."""
+    run_q: Array | None = None
+    compared_offset_s: float | None = None
+    """The delay verification aligned the run with (recorded time of ``mp.times[0]`` → run
+    clock), once the run was scored: the time base the norm-optimal update compares on."""
 
     @property
     def tempo(self) -> float:
@@ -218,17 +299,20 @@ def measure(desired: Desired, mp: MotionProgram, run_t: Array, run_q: Array,
     typical, floor = _fit_spacing(mp.durations_s[both], achieved[both])
     return Measurement(p=p, reliable=reliable, offset_s=offset, timing_error_s=err,
                        achieved_s=achieved, q_at_pass=q_at, floor_s=floor, q_at_time=q_time,
-                       typical_excess_s=typical)
+                       typical_excess_s=typical, run_t=run_t, run_q=run_q)
 
 
 def _fit_spacing(D: Array, a: Array) -> tuple[float, float]:
     """Identify, from programmed durations ``D`` and achieved spacings ``a`` (s), the model
     ``a = max(F, D + g)``: the time ``g`` the controller adds to every segment (blending, CNT
     gaps) and the spacing floor ``F`` it enforces (line processing); least absolute deviations
-    over a grid (1 ms). ``F`` is NaN when no segment is limited by it."""
+    over a grid (1 ms), ``g >= 0`` (a controller does not run segments faster than
+    programmed: a negative fit is pass-time noise, and it once inflated ``F`` to 39 ms on a
+    26 ms plant, dropping a third of the jog's waypoints). ``F`` is NaN when no segment is
+    limited by it."""
     if len(D) < 3:
         return 0.0, float("nan")
-    gs = np.arange(-0.010, 0.060, 0.001)
+    gs = np.arange(0.0, 0.060, 0.001)
     Fs = np.arange(0.0, 0.120, 0.001)
     pred = np.maximum(Fs[:, None, None], D[None, None, :] + gs[None, :, None])
     cost = np.sum(np.abs(a[None, None, :] - pred), axis=2)
@@ -259,6 +343,12 @@ class RefineState:
 
     min_segment_s: float
     history: list[dict] = field(default_factory=list)
+    spacing_floor_s: float | None = None
+    """The smallest spacing (programmed time + the time the controller adds) it follows, s:
+    the learned floor, else the initial ``min_segment_s`` (the planner's line time)."""
+    peak_times_s: tuple[float, ...] = ()
+    """Recorded times (s, the desired's clock) of the desired loads' peaks (from the
+    verification of the first run), where the norm-optimal update weighs the error more."""
 
 
 def _merge(C: Array, excess: float, floor: float, q: Array, model: RobotModel
@@ -289,9 +379,15 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     model = model or m20ia()
     s = settings
     excess = max(m.typical_excess_s, 0.0)
-    # learned floor on programmed segments: the spacing the controller enforced, less the
-    # excess it adds to every segment
-    if np.isfinite(m.floor_s):
+    # floor on programmed segments: the spacing the controller enforces (the learned floor,
+    # else the planner's line time), less the time it adds to every segment
+    if s.spacing_floor:
+        if state.spacing_floor_s is None:
+            state.spacing_floor_s = state.min_segment_s
+        if np.isfinite(m.floor_s):
+            state.spacing_floor_s = max(state.spacing_floor_s, m.floor_s)
+        state.min_segment_s = max(mp.settings.itp_s, state.spacing_floor_s - excess)
+    elif np.isfinite(m.floor_s):
         state.min_segment_s = max(state.min_segment_s, m.floor_s - excess)
     C = np.concatenate([[0.0], np.cumsum(mp.durations_s)])
     C_new = C - s.timing_gain * (m.timing_error_s - m.timing_error_s[0])
@@ -304,7 +400,17 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     dq[[0, -1]] = 0.0
     if not s.path_at_turnarounds:
         dq[~m.reliable] = 0.0
-    step = np.clip(s.path_gain * dq, -s.max_step_rad, s.max_step_rad)
+    if timed and s.path_update == "norm_optimal" and m.run_t is not None:
+        kind = "norm_optimal"
+        step = norm_optimal_path(desired, mp, m, s, peak_times_s=state.peak_times_s)
+    elif not timed and s.untimed_path == "planner" and (s.inverse_always or not state.history):
+        kind = "planner_inverse"
+        step = norm_optimal_path(desired, mp, None,
+                                 dataclasses.replace(s, ilc_gain=s.inverse_gain),
+                                 peak_times_s=state.peak_times_s)
+    else:
+        kind = "pointwise_time" if timed else "pointwise_pass"
+        step = np.clip(s.path_gain * dq, -s.max_step_rad, s.max_step_rad)
     q_new = mp.q + step
     # merge segments the controller cannot follow (shorter than the learned floor)
     keep_pos = _merge(C_new, excess, state.min_segment_s, q_new, model)
@@ -314,11 +420,89 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     ps = dataclasses.replace(mp.settings, min_segment_s=state.min_segment_s)
     T_R_H = fk(model, desired.q, desired.T_EE_H)
     state.history.append({"min_segment_s": state.min_segment_s, "points": len(idx),
+                          "path_update": kind,
                           "dropped": int(len(mp.indices) - len(idx)),
                           "excess_ms": round(excess * 1e3, 3)})
     return time_program(desired.times, desired.q, T_R_H, idx, desired.T_EE_H,
                         desired.humerus_length, mp.name, mp.subsample, ps, model,
                         requested=requested, q_points=q_new[keep_pos])
+
+
+def _rows_at(t_grid: Array, X: Array, t: Array) -> Array:
+    """Rows of ``X`` (M, ...) sampled at ``t_grid`` (M,) linearly interpolated at ``t``."""
+    j = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(t_grid) - 2)
+    f = ((t - t_grid[j]) / (t_grid[j + 1] - t_grid[j]))[:, None]
+    return (1.0 - f) * X[j] + f * X[j + 1]
+
+
+def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None,
+                      settings: RefineSettings = RefineSettings(),
+                      planner=None, peak_times_s: tuple[float, ...] = ()) -> Array:
+    """Waypoint change (K, 6) rad of the norm-optimal update (``program/ilc.py``): the error
+    ``desired − achieved`` of every mapped frame the program covers, on the verification's
+    time base (recorded time + the run's delay), in joint position, velocity and acceleration
+    (each over its goal × the desired's RMS), against the operator of the *planner's*
+    controller model (``planner``: ``ControllerSettings()`` by default — its filter length,
+    never the plant's) with hats at the waypoints' recorded times and the gap the run showed
+    between segments. Both the run and the operator are low-passed as verification filters
+    the achieved. First and last waypoints stay. Without a measurement (``m=None``) the
+    achieved is the planner model's own prediction of ``mp`` on time (no gap): the update
+    then pre-compensates the planner's filter (model inversion, no run needed)."""
+    from humrep_lab.motion.smoothing import butterworth_filter
+    from humrep_lab.program.ilc import norm_optimal_step, schedule_at, waypoint_basis
+    from humrep_lab.verify.metrics import GOALS_PERCENT
+    from instruments.fanuc.controller_model import ControllerSettings
+
+    s = settings
+    planner = planner or ControllerSettings()
+    tau, itp = planner.accel_time_s, planner.itp_s
+    t_rec = mp.times - mp.times[0]
+    if m is not None:
+        assert m.run_t is not None and m.run_q is not None
+        run_t = np.asarray(m.run_t, dtype=float)
+        offset = m.offset_s if m.compared_offset_s is None or not s.ilc_verification_offset \
+            else m.compared_offset_s
+        gap = max(m.typical_excess_s, 0.0)
+        tg = np.arange(run_t[0], run_t[-1] + 1e-9, itp)
+    else:
+        offset, gap = 0.0, 0.0
+        tg = np.arange(-2 * tau, t_rec[-1] + 2 * tau + 1e-9, itp)
+    a, b = schedule_at(t_rec + offset, tau, gap)
+    phi = waypoint_basis(tg, a, b, tau)
+    if m is not None:
+        qg = np.stack([np.interp(tg, run_t, m.run_q[:, j]) for j in range(6)], axis=1)
+    else:
+        qg = phi @ mp.q
+    if s.ilc_lowpass_hz is not None:
+        qg = butterworth_filter(qg, 1.0 / itp, s.ilc_lowpass_hz, 4)
+        phi = butterworth_filter(phi, 1.0 / itp, s.ilc_lowpass_hz, 4)
+    i0, i1 = int(mp.indices[0]), int(mp.indices[-1])
+    u = desired.times[i0:i1 + 1] - mp.times[0]
+    tt = u + offset
+    ok = (tt >= tg[0]) & (tt <= tg[-1])
+    u, tt, q_des = u[ok], tt[ok], desired.q[i0:i1 + 1][ok]
+    G = [_rows_at(tg, phi, tt)]
+    E = [q_des - _rows_at(tg, qg, tt)]
+    D = [q_des]
+    for _ in range(2):
+        G.append(np.gradient(G[-1], u, axis=0))
+        E.append(np.gradient(E[-1], u, axis=0))
+        D.append(np.gradient(D[-1], u, axis=0))
+    goals = (GOALS_PERCENT["pose"], GOALS_PERCENT["velocity"], GOALS_PERCENT["acceleration"])
+    frame_w = np.ones(len(u))
+    for tp in peak_times_s:
+        frame_w += s.ilc_peak_weight * np.exp(-0.5 * ((u - (tp - mp.times[0]))
+                                                      / s.ilc_peak_width_s) ** 2)
+    blocks = []
+    for r in range(3):
+        scale = float(np.sqrt(np.mean((D[r] - D[r].mean(axis=0)) ** 2))) * goals[r] / 100.0
+        wr = s.ilc_order_weights[r] / max(scale, 1e-12) ** 2
+        if wr > 0:
+            blocks.append((G[r], E[r], wr * frame_w))
+    free = np.ones(len(mp.q), dtype=bool)
+    free[[0, -1]] = False
+    delta = norm_optimal_step(blocks, free, s.ilc_lambda, s.ilc_mu)
+    return np.clip(s.ilc_gain * delta, -s.ilc_max_step_rad, s.ilc_max_step_rad)
 
 
 def program_from_tp(program, desired: Desired, name: str | None = None,
@@ -379,6 +563,14 @@ def score(metrics: dict) -> float:
     return float(max(r))
 
 
+def goal_score(metrics: dict) -> float:
+    """The worst ratio of any error to its goal, the loads' error at peak (over 10 %)
+    included (<= 1: every goal met): what :func:`best_iteration` chooses on."""
+    loads = [abs(v["error_at_peak_percent"]) / LOAD_GOAL_PERCENT
+             for v in metrics["loads"].values()]
+    return float(max([score(metrics), *loads]))
+
+
 def goals_met(metrics: dict) -> bool:
     """Every kinematic goal, the duration within 1 % and the peak loads within 10 %."""
     return bool(metrics["kinematic_goals_met"]
@@ -405,7 +597,8 @@ def run_metrics(trial, mapping_T_R_MC: Array, desired: Desired, mp: MotionProgra
         loads[name] = {"nmae_percent": round(errs[name]["mae_pct"], 3),
                        "error_at_peak_percent": round(errs[name]["error_at_peak_pct"], 3),
                        "peak_error_percent": round((ap - dp) / dp * 100.0, 3) if dp > 0
-                       else None}
+                       else None,
+                       "peak_time_s": round(float(errs[name]["peak_time"]), 6)}
     return {
         "points": len(mp.q),
         "programmed_s": round(float(mp.durations_s.sum()), 4),
@@ -416,6 +609,7 @@ def run_metrics(trial, mapping_T_R_MC: Array, desired: Desired, mp: MotionProgra
         "nmae_percent": {v: round(x["magnitude_of_difference"], 3)
                          for v, x in res.nmae_percent.items()},
         "tempo_error_percent": round(res.tempo.error_percent, 3) if res.tempo else None,
+        "alignment_offset_s": round(float(res.alignment.offset_s), 6),
         "kinematic_goals_met": bool(all(res.passed.values())),
         "verification_passed": bool(res.all_passed),
         "loads": loads,
@@ -454,25 +648,45 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
         m = measure(desired, mp, run_t, run_q, s, model)
         metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, verify_settings)
         metrics["learned_min_segment_ms"] = round(state.min_segment_s * 1e3, 2)
+        if not state.peak_times_s:
+            state.peak_times_s = tuple(v["peak_time_s"] for v in metrics["loads"].values())
+        # verification maps desired time t to run time offset + t; mp.times[0] is 0 on the
+        # refinement's recorded time base
+        m = dataclasses.replace(m, compared_offset_s=metrics["alignment_offset_s"]
+                                + float(mp.times[0]))
         metrics["score"] = round(score(metrics), 4)
+        metrics["goal_score"] = round(goal_score(metrics), 4)
+        if k > 0:       # how this iteration's waypoints were learned from the previous runs
+            metrics["path_update"] = state.history[-1]["path_update"]
         it = Iteration(k, mp, run_t, run_q, metrics)
         out.append(it)
         if on_iteration is not None:
             on_iteration(it)
         if goals_met(metrics) or k == settings.iterations:
             break
-        if best is None or metrics["score"] < best[0]:
-            best = (metrics["score"], mp, m)
+        key = metrics["goal_score" if s.learn_on_loads else "score"]
+        if best is None or key < best[0]:
+            best = (key, mp, m)
         else:     # worse than the best so far: learn again from the best, more cautiously
             s = dataclasses.replace(s, timing_gain=0.5 * s.timing_gain,
-                                    path_gain=0.5 * s.path_gain)
+                                    path_gain=0.5 * s.path_gain,
+                                    ilc_gain=0.5 * s.ilc_gain,
+                                    inverse_gain=0.5 * s.inverse_gain)
         mp = refine_step(desired, best[1], best[2], state, s, model)
     return out
 
 
 def best_iteration(iterations: list[Iteration]) -> Iteration:
-    """The iteration with the lowest :func:`score` (the program to keep)."""
-    return min(iterations, key=lambda it: it.metrics["score"])
+    """The program to keep: among the iterations meeting the study's kinematic goals and the
+    duration within 1 % if any, else among all, the one with the lowest :func:`goal_score`
+    (the goal asks for the loads at peak too); ties broken by :func:`score`."""
+    def key(it: Iteration) -> tuple[bool, float, float]:
+        m = it.metrics
+        kinematic = m["kinematic_goals_met"] and abs(m["duration_error_percent"]) \
+            <= DURATION_GOAL_PERCENT
+        return (not kinematic, goal_score(m), m["score"])
+
+    return min(iterations, key=key)
 
 
 __all__ = ["DURATION_GOAL_PERCENT", "LOAD_GOAL_PERCENT", "Desired", "Iteration", "Measurement",
