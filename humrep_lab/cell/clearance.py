@@ -30,7 +30,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab.cell.cell import Cell, default_cell
@@ -43,6 +42,7 @@ from humrep_lab.cell.links import (
     TOOL0,
 )
 from humrep_lab.cell.specimen import Specimen
+from humrep_lab.kernels import kernel
 from humrep_lab.robot.model import RobotModel, m20ia
 
 Array = NDArray[np.float64]
@@ -51,12 +51,12 @@ _GOLDEN = 0.5 * (math.sqrt(5.0) - 1.0)
 
 
 # -- distances ---------------------------------------------------------------------------
-@njit(cache=True, inline="always")
+@kernel(cache=True, inline="always")
 def _clamp01(x: float) -> float:
     return 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
 
 
-@njit(cache=True)
+@kernel(cache=True)
 def _segments(ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
               bx: float, by: float, bz: float, vx: float, vy: float, vz: float) -> float:
     """Distance between segments a + s·u and b + t·v, s, t in [0, 1] (Ericson §5.1.9), in
@@ -93,14 +93,15 @@ def _segments(ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True)
+@kernel("f8(f8[:], f8[:], f8[:], f8[:])",
+        cache=True)
 def segment_segment(a0: Array, a1: Array, b0: Array, b1: Array) -> float:
     """Distance (m) between segments a0–a1 and b0–b1 (3,) (Ericson §5.1.9)."""
     return _segments(a0[0], a0[1], a0[2], a1[0] - a0[0], a1[1] - a0[1], a1[2] - a0[2],
                      b0[0], b0[1], b0[2], b1[0] - b0[0], b1[1] - b0[1], b1[2] - b0[2])
 
 
-@njit(cache=True, inline="always")
+@kernel(cache=True, inline="always")
 def _box_sq(p0: Array, d: Array, t: float, half: Array) -> float:
     s = 0.0
     for a in range(3):
@@ -110,7 +111,7 @@ def _box_sq(p0: Array, d: Array, t: float, half: Array) -> float:
     return s
 
 
-@njit(cache=True, inline="always")
+@kernel(cache=True, inline="always")
 def _box_signed(p0: Array, d: Array, t: float, half: Array) -> float:
     """Signed distance of the point p0 + t·d to the box |x_a| <= half_a."""
     out2 = 0.0
@@ -123,7 +124,8 @@ def _box_signed(p0: Array, d: Array, t: float, half: Array) -> float:
     return math.sqrt(out2) if inside > 0.0 else inside
 
 
-@njit(cache=True)
+@kernel("f8(f8[:], f8[:], f8[:])",
+        cache=True)
 def segment_box(p0: Array, p1: Array, half: Array) -> float:
     """Signed distance (m) between the segment p0–p1 (in the box frame) and the box
     ``|x_a| <= half_a`` centred at the origin (module docstring)."""
@@ -177,7 +179,7 @@ def segment_box(p0: Array, p1: Array, half: Array) -> float:
     return math.sqrt(best)
 
 
-@njit(cache=True)
+@kernel(cache=True)
 def _deepest(p0: Array, d: Array, half: Array) -> float:
     """Most negative signed distance to the box along a segment that enters it (the signed
     distance is convex along the segment: golden-section search)."""
@@ -199,7 +201,8 @@ def _deepest(p0: Array, d: Array, half: Array) -> float:
 
 
 # -- kinematics of the bodies ------------------------------------------------------------
-@njit(cache=True)
+@kernel("void(f8[:], f8[::1], f8[:, :, ::1])",
+        cache=True)
 def body_frames(q: Array, chain: Array, out: Array) -> None:
     """Poses (8, 4, 4) of base_link, link_1..link_6 and tool0 in base_link for joints q (6,)
     (URDF rad). ``chain`` (130,): joint origins (6×16), axes (6×3), T_link6_tool0 (16).
@@ -240,7 +243,7 @@ def body_frames(q: Array, chain: Array, out: Array) -> None:
     out[7, 3, 3] = 1.0
 
 
-@njit(cache=True)
+@kernel(cache=True)
 def _place_ends(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: Array,
                 frames: Array, ends: Array) -> None:
     """Capsule segment ends (C, 2, 3) in base_link at joints q (6,)."""
@@ -253,7 +256,7 @@ def _place_ends(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: Arra
                                  + T[r, 2] * cap_p[c, e, 2] + T[r, 3])
 
 
-@njit(cache=True)
+@kernel(cache=True)
 def _check_value(kind: int, a: int, b: int, ends: Array, cap_r: Array, planes: Array,
                  boxes: Array) -> float:
     """Signed distance (m) of one check (kind 0 plane, 1 box, 2 capsule) from placed ends."""
@@ -280,7 +283,7 @@ def _check_value(kind: int, a: int, b: int, ends: Array, cap_r: Array, planes: A
             - cap_r[a, 0] - cap_r[b, 0])
 
 
-@njit(cache=True)
+@kernel(cache=True)
 def frame_clearance(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: Array,
                     cap_r: Array, planes: Array, boxes: Array, checks: NDArray[np.int64],
                     bound: float, frames: Array, ends: Array) -> tuple[float, int]:
@@ -314,7 +317,7 @@ def frame_clearance(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: 
     return best, best_k
 
 
-@njit(cache=True)
+@kernel(cache=True)
 def path_clearance(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: Array,
                    cap_r: Array, planes: Array, boxes: Array, checks: NDArray[np.int64],
                    frames: Array, ends: Array) -> tuple[float, int, int]:
@@ -336,7 +339,9 @@ def path_clearance(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: A
     return best, best_i, best_k
 
 
-@njit(cache=True)
+@kernel("void(f8[:, ::1], f8[::1], i8[::1], f8[:, :, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], "
+        "i8[:, ::1], f8[:, ::1])",
+        cache=True)
 def _all_checks_kernel(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: Array,
                        cap_r: Array, planes: Array, boxes: Array, checks: NDArray[np.int64],
                        out: Array) -> None:
@@ -349,7 +354,9 @@ def _all_checks_kernel(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_
                                      planes, boxes)
 
 
-@njit(cache=True)
+@kernel("void(f8[:, ::1], f8[::1], i8[::1], f8[:, :, ::1], f8[:, ::1], f8[:, ::1], f8[:, ::1], "
+        "i8[:, ::1], f8[::1], i8[::1])",
+        cache=True)
 def _trajectory_kernel(q: Array, chain: Array, cap_body: NDArray[np.int64], cap_p: Array,
                        cap_r: Array, planes: Array, boxes: Array, checks: NDArray[np.int64],
                        value: Array, which: NDArray[np.int64]) -> None:

@@ -28,10 +28,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab.errors import InputFormatError
+from humrep_lab.kernels import kernel
 
 Array = NDArray[np.float64]
 DEFAULT_CONE_DEG = 60.0
@@ -128,7 +128,7 @@ def visibility_arrays(vis: Visibility | None, T_base_root: ArrayLike) -> tuple[A
     return np.ascontiguousarray(prm), np.ascontiguousarray(body)
 
 
-@njit(cache=True)
+@kernel(cache=True)
 def frame_visibility(T: Array, prm: Array, body: Array, scratch: Array) -> float:
     """Visibility margin (rad) at one flange pose ``T`` (4, 4) in ``base_link``, from the
     arrays of :func:`visibility_arrays`; ``scratch`` (K,). NaN pose: NaN."""

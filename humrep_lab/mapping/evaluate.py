@@ -18,12 +18,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from humrep_lab.cell.clearance import Scene, path_clearance
 from humrep_lab.cell.visibility import Visibility, frame_visibility, visibility_arrays
 from humrep_lab.geometry import inv, make_pose, rot_z
+from humrep_lab.kernels import kernel
 from humrep_lab.mapping.cost import ExponentialCost
 from humrep_lab.mapping.paths import select_wrist, unwrap_path, wrist_flips
 from humrep_lab.robot.model import RobotModel
@@ -105,19 +105,20 @@ class Evaluation:
     visibility_frame: NDArray[np.int_]
 
 
-@njit(cache=True, inline="always")
+@kernel(cache=True, inline="always")
 def _min(a: float, b: float) -> float:
     """min that spreads NaN, like numpy's reductions."""
     return math.nan if math.isnan(a) or math.isnan(b) else min(a, b)
 
 
-@njit(cache=True, inline="always")
+@kernel(cache=True, inline="always")
 def _max(a: float, b: float) -> float:
     """max that spreads NaN, like numpy's reductions."""
     return math.nan if math.isnan(a) or math.isnan(b) else max(a, b)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel("f8[:, ::1](f8[:, :, ::1], f8[::1])",
+        cache=True, error_model="numpy")
 def _reach_stack(T_root: Array, geometry: Array) -> Array:
     out = np.empty((T_root.shape[0], 2))
     for i in range(T_root.shape[0]):
@@ -149,7 +150,10 @@ _F_COST, _F_PEAK, _F_POS, _F_REACH = 0, 1, 7, 13
  _F_VIS_FRAME, _F_LEN) = (14, 15, 16, 22, 23, 24, 25, 26, 27)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel("void(f8[:, :, ::1], f8[::1], f8[:, ::1], i8[::1], f8[::1], f8[:, :, :, ::1], "
+        "f8[:, :, :, ::1], f8[:, :, ::1], f8[:, ::1], b1, f8[::1], i8[::1], f8[:, :, ::1], "
+        "f8[:, ::1], f8[:, ::1], f8[:, ::1], i8[:, ::1], f8[::1], f8[:, ::1])",
+        cache=True, error_model="numpy")
 def _evaluate_kernel(T_c_EE: Array, dt: Array, X: Array, branches: NDArray[np.int64],
                      consts: Array, q: Array, u: Array, figures: Array, start: Array,
                      with_acc: bool, chain: Array, cap_body: NDArray[np.int64], cap_p: Array,

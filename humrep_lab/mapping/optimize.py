@@ -28,7 +28,6 @@ from dataclasses import asdict, dataclass, field
 
 import nlopt
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from humrep_lab.cell.cell import Cell, default_cell
@@ -36,6 +35,7 @@ from humrep_lab.cell.clearance import Scene, build_scene, trajectory_clearance
 from humrep_lab.cell.specimen import Specimen
 from humrep_lab.cell.visibility import Visibility, VisibilityCheck, trajectory_visibility
 from humrep_lab.geometry import log_so3
+from humrep_lab.kernels import kernel
 from humrep_lab.mapping.cost import ExponentialCost
 from humrep_lab.mapping.evaluate import (
     BranchEvaluator,
@@ -191,7 +191,9 @@ def _constraint_table(ev: Evaluation, s: MappingSettings, strict: bool = False) 
 N_CONSTRAINTS = 21
 
 
-@njit(cache=True)
+@kernel("void(f8[:, :, :], f8[:, :, :], f8[:, :], f8[:, :], f8[:, :], f8[:, :], f8[::1], "
+        "f8[:, :, ::1])",
+        cache=True)
 def _fill_constraints(peak: Array, pos_margin: Array, reach: Array, start: Array,
                       clearance: Array, visibility: Array, prm: Array, g: Array) -> None:
     """g (P, K, 21) of :func:`_constraint_table`; ``prm`` = (allowed peak, position margin,

@@ -19,9 +19,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from humrep_lab.kernels import kernel
 from humrep_lab.robot.model import JointLimits
 
 Array = NDArray[np.float64]
@@ -29,7 +29,7 @@ TWO_PI = 2.0 * math.pi
 TURN_SHIFTS = (0.0, -TWO_PI, TWO_PI)      # 0 first: ties (and paths with no frame) keep turn 0
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(cache=True, error_model="numpy")
 def _wrapped_distance(a: Array, b: Array) -> float:
     """Largest joint-angle difference modulo 2π of two joint vectors (6,); NaN if any is NaN."""
     out = 0.0
@@ -43,7 +43,7 @@ def _wrapped_distance(a: Array, b: Array) -> float:
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(cache=True, error_model="numpy")
 def wrist_flips(A: Array, B: Array, flipped: NDArray[np.bool_]) -> None:
     """Per frame (M,), into ``flipped``: whether the wrist labels of one arm are swapped
     relative to frame 0, from A/B (M, 6), its wrist-0/wrist-1 labelled solutions. A frame with
@@ -55,7 +55,7 @@ def wrist_flips(A: Array, B: Array, flipped: NDArray[np.bool_]) -> None:
         flipped[i] = state
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(cache=True, error_model="numpy")
 def select_wrist(A: Array, B: Array, flipped: NDArray[np.bool_], start: int, out: Array) -> None:
     """The continuous path (M, 6) into ``out`` that starts with wrist ``start`` (0: A, 1: B)."""
     for i in range(A.shape[0]):
@@ -64,7 +64,7 @@ def select_wrist(A: Array, B: Array, flipped: NDArray[np.bool_], start: int, out
             out[i, k] = B[i, k] if use_b else A[i, k]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(cache=True, error_model="numpy")
 def unwrap_path(path: Array, lower: Array, upper: Array, out: Array) -> None:
     """Unwrap a URDF joint path (M, 6) over time into ``out`` and shift each joint by whole
     turns into the FANUC-convention limits, for the largest smallest distance to them.
@@ -117,7 +117,8 @@ def unwrap_path(path: Array, lower: Array, upper: Array, out: Array) -> None:
         out[i, 2] += out[i, 1]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel("f8[:, :, :, ::1](f8[:, :, :, ::1])",
+        cache=True, error_model="numpy")
 def _follow_stack(q8: Array) -> Array:
     out = np.empty_like(q8)
     half = q8.shape[2] // 2
@@ -134,7 +135,8 @@ def _follow_stack(q8: Array) -> Array:
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@kernel("f8[:, :, :, ::1](f8[:, :, :, ::1], f8[::1], f8[::1])",
+        cache=True, error_model="numpy")
 def _unwrap_stack(paths: Array, lower: Array, upper: Array) -> Array:
     out = np.empty_like(paths)
     path = np.empty((paths.shape[1], 6))

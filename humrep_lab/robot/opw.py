@@ -25,9 +25,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from humrep_lab.kernels import kernel
 from humrep_lab.robot.model import OPWParameters, RobotModel
 
 Array = NDArray[np.float64]
@@ -58,13 +58,13 @@ def _vectors(prm: OPWParameters, tol: SingularityTolerances
             np.array([tol.wrist, tol.shoulder, tol.elbow]))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(cache=True, error_model="numpy", inline="always")
 def wrap(x: float) -> float:
     """An angle (rad) into (−π, π] (the formula of :func:`humrep_lab.geometry.wrap_angle`)."""
     return x - TWO_PI * math.ceil((x - math.pi) / TWO_PI)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(cache=True, error_model="numpy", inline="always")
 def _acos(x: float) -> float:
     """arccos that tolerates rounding just outside [−1, 1] and gives NaN beyond it."""
     if abs(x) <= 1.0 + 1e-12:
@@ -72,7 +72,7 @@ def _acos(x: float) -> float:
     return math.nan
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(cache=True, error_model="numpy", inline="always")
 def _centre(T: Array, geometry: Array) -> tuple[float, float, float, float, float]:
     """Wrist centre of ``T``: (cx, cy, cx² + cy², horizontal reach nx1, height above J2)."""
     a1, b, c1, c4 = geometry[0], geometry[2], geometry[3], geometry[6]
@@ -85,7 +85,7 @@ def _centre(T: Array, geometry: Array) -> tuple[float, float, float, float, floa
     return cx, cy, rho2, nx1, cz - c1
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(cache=True, error_model="numpy", inline="always")
 def _wrist_centre(T: Array, geometry: Array) -> tuple[float, float, float, float, float]:
     """Shared by every branch of a pose: (nx1, tmp1, tmp2, tmp3, |c_xy|) of the wrist centre."""
     cx, cy, rho2, nx1, tmp3 = _centre(T, geometry)
@@ -93,7 +93,7 @@ def _wrist_centre(T: Array, geometry: Array) -> tuple[float, float, float, float
             math.sqrt(rho2))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(cache=True, error_model="numpy", inline="always")
 def reach_margin_pose(T: Array, geometry: Array, shoulder: int) -> float:
     """Distance (m) of the wrist centre of ``T`` (4, 4, ``base_link`` → ``tool0``) inside the
     reachable shell of one shoulder side; negative when out of reach (too far or too close),
@@ -105,7 +105,7 @@ def reach_margin_pose(T: Array, geometry: Array, shoulder: int) -> float:
     return min(c2 + kappa - s, s - abs(c2 - kappa))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(cache=True, error_model="numpy", inline="always")
 def _shoulder(geometry: Array, nx1: float, tmp1: float, tmp2: float, tmp3: float,
               shoulder: int) -> tuple[float, float, float, float, float, float, float]:
     """Per shoulder side: (θ1, sin θ1, cos θ1, α, acos β, cos and acos of the elbow angle)."""
@@ -126,7 +126,7 @@ def _shoulder(geometry: Array, nx1: float, tmp1: float, tmp2: float, tmp3: float
     return th1, math.sin(th1), math.cos(th1), alpha, _acos(cos_b), cos_e, _acos(cos_e)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(cache=True, error_model="numpy", inline="always")
 def _arm(T: Array, geometry: Array, offsets: Array, signs: Array, tol: Array,
          th1: float, s1: float, co1: float, alpha: float, acb: float, cos_e: float,
          ace: float, rho: float, elbow: int, out: Array) -> tuple[bool, bool]:
@@ -171,7 +171,8 @@ def _arm(T: Array, geometry: Array, offsets: Array, signs: Array, tol: Array,
     return True, singular
 
 
-@njit(cache=True, error_model="numpy")
+@kernel("UniTuple(b1, 2)(f8[:, ::1], f8[::1], f8[::1], f8[::1], f8[::1], i8, i8, f8[:, ::1])",
+        cache=True, error_model="numpy")
 def solve_arm(T: Array, geometry: Array, offsets: Array, signs: Array, tol: Array,
               shoulder: int, elbow: int, out: Array) -> tuple[bool, bool]:
     """Both wrist solutions of one arm of ``T`` (4, 4) into ``out`` (2, 6) URDF rad.
@@ -185,7 +186,9 @@ def solve_arm(T: Array, geometry: Array, offsets: Array, signs: Array, tol: Arra
                 elbow, out)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel("Tuple((f8[:, :, :, :, ::1], b1[:, :, :, ::1], b1[:, :, :, ::1]))(f8[:, :, ::1], "
+        "f8[::1], f8[::1], f8[::1], f8[::1])",
+        cache=True, error_model="numpy")
 def solve_branches(T_root_tool: Array, geometry: Array, offsets: Array, signs: Array,
                    tol: Array) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
     """The 8 principal solutions of N poses ``base_link → tool0`` (N, 4, 4).

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from numba import njit
 
 from humrep_lab.geometry import inv
 from humrep_lab.robot import fanuc_to_urdf, fk, m20ia
@@ -15,9 +14,9 @@ from humrep_lab.robot.opw import opw_vectors, solve_arm
 MODEL = m20ia()
 
 
-@njit(cache=False)
 def _all_arms(T_root, geometry, offsets, signs, tol):
-    """(N, 8, 6) joints, (N, 8) reachable and singular, in ik_branches' branch order."""
+    """(N, 8, 6) joints, (N, 8) reachable and singular, in ik_branches' branch order; one
+    call of the compiled solve_arm per arm, from Python (the same on the AOT and JIT paths)."""
     n = T_root.shape[0]
     q = np.empty((n, 8, 6))
     ok = np.zeros((n, 8), dtype=np.bool_)

@@ -82,7 +82,11 @@ def test_ik_says_when_its_kernel_is_about_to_compile(capsys, monkeypatch):
     import humrep_lab.kernels as k
     from humrep_lab.robot import opw
 
-    assert all(isinstance(getattr(opw, name), CPUDispatcher) for _, name in k.IK_KERNELS)
+    if k.using_aot():      # the AOT kernels never compile: the notice is the JIT path's
+        assert all(hasattr(getattr(opw, name), "compiled") for _, name in k.IK_KERNELS)
+        monkeypatch.setattr(k, "using_aot", lambda: False)
+    else:
+        assert all(isinstance(getattr(opw, name), CPUDispatcher) for _, name in k.IK_KERNELS)
     asked = []
     monkeypatch.setattr(k, "uncached_kernels",
                         lambda kernels=k.KERNELS: asked.append(kernels) or ["opw"])
