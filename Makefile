@@ -1,11 +1,19 @@
 # `make test` and `make demo` bootstrap .venv themselves on a fresh clone: nothing else to do first.
 # They install the exact versions of requirements.lock (the suite passed with them), then this
-# package without dependencies, and compile the numba kernels once (about 10-30 s); the install
-# is redone when pyproject.toml or the lock changes. Regenerate the lock with `make lock`.
+# package without dependencies, byte-compile it (the editable tree gets its .pyc files even where
+# PYTHONDONTWRITEBYTECODE is set), and build the compiled kernels: the ahead-of-time extension
+# module every command loads without numba (humrep_lab/_aot/, about 40-90 s) and numba's JIT
+# cache for the fallback (about 10-40 s). The install is redone when pyproject.toml or the lock
+# changes, the kernels when a kernel source changes or their build is gone. `make lock`
+# regenerates the lock.
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# every module defining kernels (@kernel), and the build: what the AOT module is hashed from
+KERNEL_SOURCES := humrep_lab/kernels.py humrep_lab/kernels_build.py \
+                  $(shell grep -rl --include='*.py' '^@kernel(' humrep_lab)
+KERNELS := humrep_lab/_aot/.built
 
 .PHONY: test demo lint bench lock clean
 
@@ -13,21 +21,29 @@ $(STAMP): pyproject.toml requirements.lock
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q -r requirements.lock
 	$(PY) -m pip install -q --no-deps -e .
-	$(PY) -m humrep_lab.kernels
+	$(PY) -m compileall -q humrep_lab instruments
 	touch $(STAMP)
 
-test: $(STAMP)
-	$(PY) -m ruff check .
-	$(PY) -m pytest -q -n 2 --dist loadfile --doctest-modules humrep_lab instruments tests
+# the ahead-of-time kernels (skipped when the module of these sources exists) + the JIT cache
+$(KERNELS): $(STAMP) $(KERNEL_SOURCES)
+	$(PY) -m humrep_lab.kernels
+	$(PY) -m compileall -q humrep_lab instruments
+	touch $(KERNELS)
 
-demo: $(STAMP)
+# HUMREP_KERNELS=aot: the suite runs the ahead-of-time kernels (an error if they are missing or
+# stale); the JIT path is under test where a test asks for it
+test: $(KERNELS)
+	$(PY) -m ruff check .
+	HUMREP_KERNELS=aot $(PY) -m pytest -q -n 2 --dist loadfile --doctest-modules humrep_lab instruments tests
+
+demo: $(KERNELS)
 	$(VENV)/bin/humrep demo
 
 lint: $(STAMP)
 	$(PY) -m ruff check .
 
 # the bench extra (opencv) on top, kept to the locked versions of everything else
-bench: $(STAMP)
+bench: $(KERNELS)
 	$(PY) -m pip install -q -c requirements.lock -e '.[bench]'
 	for f in benchmarks/bench_*.py; do $(PY) $$f || exit 1; done
 
@@ -35,4 +51,4 @@ lock: $(STAMP)
 	$(PY) tools/lock.py > requirements.lock.new && mv requirements.lock.new requirements.lock
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis humrep_lab/_aot
