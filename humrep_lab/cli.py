@@ -29,39 +29,43 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message}")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full parser with every stage's subcommands."""
-    from humrep_lab import demo, sim_cli
-    from humrep_lab.calibration import cli as calibration_cli
-    from humrep_lab.mapping import cli as mapping_cli
-    from humrep_lab.motion import cli as motion_cli
-    from humrep_lab.program import cli as program_cli
-    from humrep_lab.recording import cli as recording_cli
-    from humrep_lab.robot import cli as robot_cli
-    from humrep_lab.session import cli as session_cli
-    from humrep_lab.tui import cli as tui_cli
-    from humrep_lab.verify import cli as verify_cli
-    from humrep_lab.verify import report_cli
-    from instruments.fanuc import cli as fanuc_cli
-    from instruments.optotrak import cli as tracker_cli
+# Every stage's command-line module and the top-level commands it registers, in the order of
+# `humrep --help` (tests/test_cli_startup.py holds this to what each register() adds).
+# instruments.fanuc.cli adds the controller commands to `humrep robot`.
+STAGES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("humrep_lab.robot.cli", ("robot",)),
+    ("humrep_lab.sim_cli", ("sim",)),
+    ("humrep_lab.motion.cli", ("motion",)),
+    ("humrep_lab.mapping.cli", ("map", "library")),
+    ("humrep_lab.program.cli", ("program", "simulate")),
+    ("humrep_lab.verify.cli", ("verify",)),
+    ("humrep_lab.verify.report_cli", ("report",)),
+    ("humrep_lab.recording.cli", ("record", "replay")),
+    ("humrep_lab.demo", ("demo",)),
+    ("humrep_lab.session.cli", ("run", "protocol", "session")),
+    ("humrep_lab.tui.cli", ("tui",)),
+    ("humrep_lab.calibration.cli", ("calibrate",)),
+    ("instruments.optotrak.cli", ("tracker",)),
+)
+COMMANDS = frozenset(c for _, commands in STAGES for c in commands)
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser with every stage's subcommands, or with ``command``'s stage only (a known
+    top-level command: what ``main`` parses a command line with, so that ``humrep map``
+    imports no other stage's command-line module)."""
+    import importlib
 
     parser = _Parser(prog="humrep", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"humrep_lab {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    fanuc_cli.register(robot_cli.register(sub))   # controller commands join `humrep robot`
-    sim_cli.register(sub)
-    motion_cli.register(sub)
-    mapping_cli.register(sub)
-    program_cli.register(sub)
-    verify_cli.register(sub)
-    report_cli.register(sub)
-    recording_cli.register(sub)
-    demo.register(sub)
-    session_cli.register(sub)
-    tui_cli.register(sub)
-    calibration_cli.register(sub)
-    tracker_cli.register(sub)
+    for module, commands in STAGES:
+        if command in COMMANDS and command not in commands:
+            continue
+        registered = importlib.import_module(module).register(sub)
+        if module == "humrep_lab.robot.cli":     # controller commands join `humrep robot`
+            importlib.import_module("instruments.fanuc.cli").register(registered)
     return parser
 
 
@@ -106,7 +110,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     show_traceback = "--traceback" in argv or os.environ.get(TRACEBACK_ENV, "") not in ("", "0")
     argv = [a for a in argv if a != "--traceback"]
     try:
-        args = build_parser().parse_args(_attach_negative_values(argv))
+        command = argv[0] if argv and argv[0] in COMMANDS else None
+        args = build_parser(command).parse_args(_attach_negative_values(argv))
         return int(args.func(args) or 0)
     except UsageError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -13,7 +13,6 @@ import errno
 import json
 import math
 import os
-import secrets
 import stat
 from collections.abc import Iterator
 from pathlib import Path
@@ -148,7 +147,9 @@ def _create_temp(path: Path, suffix: str) -> tuple[int, str]:
     remove_orphans(path.parent)
     flags = os.O_RDWR | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
     for _ in range(100):
-        tmp = str(path.parent / f".{path.name}{TEMP_MARK}{os.getpid()}-{secrets.token_hex(6)}"
+        # os.urandom, not secrets.token_hex: the same bytes without importing hmac/OpenSSL
+        # into every command (humrep map's start-up)
+        tmp = str(path.parent / f".{path.name}{TEMP_MARK}{os.getpid()}-{os.urandom(6).hex()}"
                                 f"{suffix}")
         try:
             fd = os.open(tmp, flags, 0o666)

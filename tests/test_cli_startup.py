@@ -112,3 +112,61 @@ def test_version_and_help_run_without_heavy_imports():
                 cli.main(argv)
         """)
     assert heavy == []
+
+
+def _help_texts(parser) -> dict[str, str]:
+    """Help text of every (nested) subcommand, by its full name."""
+    import argparse
+
+    out = {}
+    todo = [("", parser)]
+    while todo:
+        name, p = todo.pop()
+        out[name] = p.format_help()
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                todo += [(f"{name} {k}".strip(), v) for k, v in action.choices.items()]
+    return out
+
+
+def test_the_stage_table_is_what_each_stage_registers():
+    import argparse
+    import importlib
+
+    import humrep_lab.cli as cli
+
+    for module, commands in cli.STAGES:
+        parser = cli._Parser(prog="humrep")
+        sub = parser.add_subparsers(dest="command", parser_class=cli._Parser)
+        importlib.import_module(module).register(sub)
+        assert tuple(sub.choices) == commands, module
+    full = cli.build_parser()
+    sub = next(a for a in full._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) == cli.COMMANDS
+
+
+def test_a_command_parses_as_with_the_full_parser():
+    """``humrep CMD`` builds CMD's stage only: every help text and subcommand is the same."""
+    import humrep_lab.cli as cli
+
+    full = _help_texts(cli.build_parser())
+    for command in sorted(cli.COMMANDS):
+        one = _help_texts(cli.build_parser(command))
+        assert ({k: v for k, v in one.items() if k.split(" ")[0] == command}
+                == {k: v for k, v in full.items() if k.split(" ")[0] == command}), command
+    assert _help_texts(cli.build_parser("no-such-command")) == full
+
+
+@pytest.mark.timeout(180)
+def test_map_imports_no_other_stage():
+    probe = textwrap.dedent("""
+        import contextlib, io, json, sys
+        import humrep_lab.cli as cli
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
+            cli.main(["map", "--help"])
+        print(json.dumps(sorted(m for m, _ in cli.STAGES if m in sys.modules)))
+        """)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         env=env, timeout=120, check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == ["humrep_lab.mapping.cli"]

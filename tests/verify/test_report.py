@@ -340,7 +340,7 @@ def test_json_list_and_bad_parquet(tmp_path: Path) -> None:
 
 
 # -- command line -------------------------------------------------------------------------------
-def _parser() -> argparse.ArgumentParser:
+def _parser(command: str | None = None) -> argparse.ArgumentParser:
     parser = cli._Parser(prog="humrep")
     sub = parser.add_subparsers(dest="command", parser_class=cli._Parser)
     report_cli.register(sub)
