@@ -2,7 +2,8 @@
 # They install the exact versions of requirements.lock (the suite passed with them), then this
 # package without dependencies, byte-compile it (the editable tree gets its .pyc files even where
 # PYTHONDONTWRITEBYTECODE is set), and build the compiled kernels: the ahead-of-time extension
-# module every command loads without numba (humrep_lab/_aot/, about 40-90 s) and numba's JIT
+# module every command loads without numba (humrep_lab/_aot/, about 40-90 s; it needs a C
+# compiler: without one this is a warning and commands run the JIT kernels) and numba's JIT
 # cache for the fallback (about 10-40 s). The install is redone when pyproject.toml or the lock
 # changes, the kernels when a kernel source changes or their build is gone. `make lock`
 # regenerates the lock.
@@ -30,11 +31,11 @@ $(KERNELS): $(STAMP) $(KERNEL_SOURCES)
 	$(PY) -m compileall -q humrep_lab instruments
 	touch $(KERNELS)
 
-# HUMREP_KERNELS=aot: the suite runs the ahead-of-time kernels (an error if they are missing or
-# stale); the JIT path is under test where a test asks for it
+# the suite runs on the ahead-of-time kernels the step above built (if the build failed, on the
+# JIT ones, and the summary lists the skipped AOT tests); JIT-path tests ask for it themselves
 test: $(KERNELS)
 	$(PY) -m ruff check .
-	HUMREP_KERNELS=aot $(PY) -m pytest -q -n 2 --dist loadfile --doctest-modules humrep_lab instruments tests
+	$(PY) -m pytest -q -n 2 --dist loadfile --doctest-modules humrep_lab instruments tests
 
 demo: $(KERNELS)
 	$(VENV)/bin/humrep demo

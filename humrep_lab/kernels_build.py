@@ -108,7 +108,16 @@ def _warm_jit() -> None:
 
 def main(argv: list[str]) -> None:
     """``python -m humrep_lab.kernels [--force] [--jit-only]`` (what ``make`` runs): build the
-    AOT module if the sources changed (``--force``: anyway), then warm numba's JIT cache."""
+    AOT module if the sources changed (``--force``: anyway; a failed build is a warning, not
+    an error: the JIT path remains), then warm numba's JIT cache."""
     if "--jit-only" not in argv:
-        build_aot(force="--force" in argv)
+        try:
+            build_aot(force="--force" in argv)
+        except (subprocess.CalledProcessError, OSError) as exc:
+            # no C compiler, no setuptools, a numba without pycc...: every command still
+            # works, on the JIT kernels (and says so when they need compiling)
+            print(f"warning: the ahead-of-time kernels could not be built ({exc}); commands "
+                  "use numba's JIT kernels (about 1 s more per command). Fix the build "
+                  "(a C compiler, setuptools) and run `python -m humrep_lab.kernels`.",
+                  file=sys.stderr)
     _warm_jit()
