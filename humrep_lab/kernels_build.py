@@ -54,13 +54,13 @@ def _compile_aot(name: str, out_dir: str) -> None:
         raise KernelModeError(f"the AOT build runs with {MODE_ENV}=jit")
     import warnings
 
-    from numba.pycc import CC
+    with warnings.catch_warnings():        # pycc is "pending deprecation" (no successor yet)
+        warnings.simplefilter("ignore")
+        from numba.pycc import CC
 
     for module in KERNEL_MODULES:
         importlib.import_module(module)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")      # pycc's deprecation notice (it still works)
-        cc = CC(name, source_module=__name__)
+    cc = CC(name, source_module=__name__)
     cc.output_dir = out_dir
     for (module, fn_name), signature in sorted(ENTRY_POINTS.items()):
         dispatcher = getattr(sys.modules[module], fn_name)
