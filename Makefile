@@ -2,7 +2,7 @@
 # They install the exact versions of requirements.lock (the suite passed with them), then this
 # package without dependencies, byte-compile it (the editable tree gets its .pyc files even where
 # PYTHONDONTWRITEBYTECODE is set), and build the compiled kernels: the ahead-of-time extension
-# module every command loads without numba (humrep_lab/_aot/, about 40-90 s; it needs a C
+# module every command loads without numba (humrep_lab/_aot/, about 50-95 s; it needs a C
 # compiler: without one this is a warning and commands run the JIT kernels) and numba's JIT
 # cache for the fallback (about 10-40 s). The install is redone when pyproject.toml or the lock
 # changes, the kernels when a kernel source changes or their build is gone. `make lock`
