@@ -1,22 +1,23 @@
 """The compiled kernels: the one decorator every numba kernel of the package is defined with
-(:func:`kernel`), the one place that decides how they run, and their build.
+(:func:`kernel`) and the one place that decides how they run (their build:
+:mod:`humrep_lab.kernels_build`).
 
 The same Python functions run one of two ways:
 
 - **ahead of time** (AOT, the default after ``make``): ``python -m humrep_lab.kernels`` compiles
-  every kernel with ``numba.pycc`` into one extension module in ``humrep_lab/_aot/``
-  (gitignored), named by a hash of the kernel sources (:func:`source_hash`). A process that
-  finds the module of the current sources loads it in about a millisecond and never imports
-  numba (which costs ≈ 0.3 s to import and ≈ 0.7 s to load cached kernels: README). The
-  entry points (kernels given a signature) become the module's functions behind an argument
-  check (:func:`_checked`); the helpers (no signature) are compiled into the entry points and
-  stay plain Python functions at run time.
-- **just in time** (JIT), when the module is absent or stale, or with ``HUMREP_KERNELS=jit``:
-  ``numba.njit`` with the same options. numba compiles a kernel at its first call and caches
-  the machine code on disk (next to the sources, or in numba's user cache when that folder is
-  read-only), so the first command after an edit or an installation spends
-  :data:`COMPILE_SECONDS` compiling; :func:`notify_if_compiling` says so in one line instead of
-  appearing to hang.
+  every entry point with ``numba.pycc`` into one extension module in ``humrep_lab/_aot/``
+  (gitignored; ``HUMREP_KERNELS_DIR`` moves it), named by a hash of the kernel sources
+  (:func:`source_hash`). A process that finds the module of the current sources loads it in
+  about a millisecond and never imports numba (which costs ≈ 0.3 s to import and ≈ 0.7 s to
+  load cached kernels: README). The entry points (kernels given a signature) become the
+  module's functions behind an argument check (:func:`_checked`); the helpers (no signature)
+  are compiled into the entry points and stay plain Python functions at run time.
+- **just in time** (JIT), when the module is absent, stale or unloadable, or with
+  ``HUMREP_KERNELS=jit``: ``numba.njit`` with the same options. numba compiles a kernel at its
+  first call and caches the machine code on disk (next to the sources, or in numba's user
+  cache when that folder is read-only), so the first command after an edit or an installation
+  spends :data:`COMPILE_SECONDS` compiling; :func:`notify_if_compiling` says so in one line
+  instead of appearing to hang.
 
 ``HUMREP_KERNELS=aot`` refuses the JIT fallback (tests, benchmarks); ``auto`` is the default.
 """
@@ -97,10 +98,11 @@ def aot_path() -> Path:
 
 
 def mode() -> str:
-    mode = os.environ.get(MODE_ENV, "auto").strip().lower() or "auto"
-    if mode not in MODES:
-        raise KernelModeError(f"{MODE_ENV}={mode!r}: expected one of {', '.join(MODES)}")
-    return mode
+    """The ``HUMREP_KERNELS`` setting: auto (default), aot or jit."""
+    value = os.environ.get(MODE_ENV, "auto").strip().lower() or "auto"
+    if value not in MODES:
+        raise KernelModeError(f"{MODE_ENV}={value!r}: expected one of {', '.join(MODES)}")
+    return value
 
 
 @functools.cache
@@ -145,7 +147,7 @@ def kernel(signature: str | None = None, **options: Any) -> Callable[[Callable],
     AOT module's function for an entry point (``signature`` given, a numba signature string
     with explicit layouts: ``"void(f8[:, ::1], i8)"``; ``[:, :]`` accepts any strides,
     ``[:, ::1]`` needs C-contiguous arrays) and the undecorated function for a helper
-    (compiled into the entry points; in Python it is slow but gives the same values)."""
+    (compiled into the entry points; called from Python it runs as plain Python)."""
 
     def decorate(fn: Callable) -> Any:
         if signature is not None:
@@ -157,7 +159,12 @@ def kernel(signature: str | None = None, **options: Any) -> Callable[[Callable],
             return njit(**options)(fn)
         if signature is None:
             return fn
-        return _checked(getattr(module, symbol(fn.__module__, fn.__name__)), fn, signature)
+        compiled = getattr(module, symbol(fn.__module__, fn.__name__), None)
+        if compiled is None:                 # a module missing from KERNEL_MODULES
+            raise KernelModeError(f"{fn.__module__}.{fn.__name__} is not in the ahead-of-time "
+                                  f"module: list {fn.__module__} in humrep_lab.kernels."
+                                  "KERNEL_MODULES and rebuild (`python -m humrep_lab.kernels`)")
+        return _checked(compiled, fn, signature)
 
     return decorate
 
