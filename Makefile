@@ -13,7 +13,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 # every module defining kernels (@kernel), and the build: what the AOT module is hashed from
 KERNEL_SOURCES := humrep_lab/kernels.py humrep_lab/kernels_build.py \
-                  $(shell grep -rl --include='*.py' '^@kernel[(]' humrep_lab)
+                  $(shell grep -rl --include='*.py' '^@kernel' humrep_lab)
 KERNELS := humrep_lab/_aot/.built
 
 .PHONY: test demo lint bench lock clean
