@@ -82,6 +82,22 @@ def test_the_hash_covers_every_module_that_defines_kernels():
     assert users == sorted(KERNEL_MODULES)
 
 
+def test_no_module_compiles_outside_the_kernel_decorator():
+    """A plain ``@njit`` (or a top-level ``import numba``) would bring numba's ≈ 1 s start back
+    into every command that imports the module, AOT module or not: kernels go through
+    ``humrep_lab.kernels.kernel``; only the kernels' own modules may import numba, lazily."""
+    allowed = {ROOT / "humrep_lab" / "kernels.py", ROOT / "humrep_lab" / "kernels_build.py"}
+    offenders = []
+    for path in [*(ROOT / "humrep_lab").rglob("*.py"), *(ROOT / "instruments").rglob("*.py")]:
+        text = path.read_text(encoding="utf-8")
+        for line in text.splitlines():
+            stripped = line.strip()
+            if path not in allowed and (stripped.startswith(("from numba", "import numba"))
+                                        or stripped.startswith(("@njit", "@jit", "@numba."))):
+                offenders.append(f"{path.relative_to(ROOT)}: {stripped}")
+    assert offenders == []
+
+
 def test_signature_parsing_agrees_with_numba():
     """The AOT argument check reads each entry point's signature as numba compiles it."""
     import importlib
