@@ -293,7 +293,8 @@ def notify_if_compiling(stream: TextIO | None = None,
         lo, hi = COMPILE_SECONDS
         why = aot_status()[1]
         hint = ("" if why == "disabled" else
-                f"; the ahead-of-time build is {why.split(':')[0]}: `make` rebuilds it")
+                f"; the ahead-of-time build is {why.split(':')[0]}: `make` or `python -m "
+                "humrep_lab.kernels` rebuilds it")
         print(f"compiling the numba kernels once ({len(missing)} to build, about {lo}-{hi} s; "
               f"later runs load them from the cache{hint})", file=stream or sys.stderr,
               flush=True)

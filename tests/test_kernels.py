@@ -160,7 +160,8 @@ def test_absent_stale_and_unloadable_modules_fall_back(status, monkeypatch):
     stream = io.StringIO()
     monkeypatch.setattr(kernels, "uncached_kernels", lambda: ["m.f"])
     assert notify_if_compiling(stream)
-    assert "the ahead-of-time build is unloadable: `make` rebuilds it" in stream.getvalue()
+    assert ("the ahead-of-time build is unloadable: `make` or `python -m humrep_lab.kernels` "
+            "rebuilds it" in stream.getvalue())
     monkeypatch.setenv(kernels.MODE_ENV, "aot")
     kernels.aot_status.cache_clear()
     with pytest.raises(KernelModeError, match="unloadable"):
