@@ -2,7 +2,9 @@
 
 OUT/iter_00 … iter_NN each hold ``NAME.LS`` + ``NAME_INIT.LS`` (the program of that iteration),
 ``run.parquet`` (what was executed: ``t, q1..q6``), ``metrics.json``; ``OUT/refine.json`` holds
-every iteration's metrics, the best iteration and the settings. With ``--achieved`` the given
+every iteration's metrics, the best iteration, the settings and ``capability``: the joint
+acceleration capability the runs showed, and when the desired exceeds it the slow-down that
+would fit (``program/capability.py``; printed, never applied). With ``--achieved`` the given
 run is iteration 0's and the refined program is written as iteration 1 (not yet run). One JSON
 line on stdout with ``--json``. Exit 0 when the goals are met, 1 when not (files written).
 """
@@ -91,6 +93,11 @@ def run_refine(args: argparse.Namespace) -> int:
     from humrep_lab import __version__
     from humrep_lab.fileio import write_json
     from humrep_lab.motion.formats.seed import read_joint_table
+    from humrep_lab.program.capability import (
+        desired_peak,
+        estimate_capability,
+        peak_acceleration,
+    )
     from humrep_lab.program.motion_program import to_tp
     from humrep_lab.program.refine import (
         RefineSettings,
@@ -104,6 +111,7 @@ def run_refine(args: argparse.Namespace) -> int:
         run_metrics,
         score,
     )
+    from humrep_lab.robot.model import m20ia
 
     _require(args, "desired", "mapping", "program")
     if (args.achieved is None) == (args.plant is None):
@@ -144,6 +152,9 @@ def run_refine(args: argparse.Namespace) -> int:
         metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, vsettings)
         metrics["score"] = round(score(metrics), 4)
         metrics["goal_score"] = round(goal_score(metrics), 4)
+        metrics["capability"] = estimate_capability(
+            desired_peak(desired.times, desired.q, mp.indices),
+            [peak_acceleration(run_t, run_q)], m20ia().limits.velocity).as_dict()
         _write_iteration(out, 0, mp, run_t, run_q, metrics)
         rows.append({"iteration": 0, **metrics})
         state = RefineState(mp.settings.min_segment, peak_times_s=tuple(
@@ -152,14 +163,16 @@ def run_refine(args: argparse.Namespace) -> int:
         _write_iteration(out, 1, nxt)
         best_index, ok = 0, goals_met(metrics)
         executed_on = f"run {args.achieved}"
+    capability = rows[-1]["capability"]      # over every run (program/capability.py)
     doc = {"program": str(args.program), "desired": str(args.desired),
            "mapping": str(args.mapping), "executed_on": executed_on,
            "iterations": rows, "best_iteration": best_index, "goals_met": ok,
+           "capability": capability,
            "settings": {k: getattr(settings, k) for k in settings.__dataclass_fields__},
            "humrep_lab_version": __version__}
     write_json(out / "refine.json", doc)
     line = {"out": str(out), "executed_on": executed_on, "best_iteration": best_index,
-            "goals_met": ok,
+            "goals_met": ok, "capability": capability,
             "iterations": [{k: r[k] for k in ("iteration", "points", "nmae_percent",
                                               "duration_error_percent", "tempo_error_percent",
                                               "loads", "score", "goal_score")}
@@ -173,5 +186,7 @@ def run_refine(args: argparse.Namespace) -> int:
                   f"{r['duration_error_percent']:+.2f} %, nMAE % " + ", ".join(
                       f"{k} {v:.1f}" for k, v in nm.items()) + "; peak loads % " + ", ".join(
                       f"{k} {v['peak_error_percent']:+.1f}" for k, v in r["loads"].items()))
+        if capability["recommendation"]:
+            print(f"capability: {capability['recommendation']}")
         print(f"best iteration {best_index}; goals {'met' if ok else 'NOT met'}; wrote {out}")
     return 0 if ok else 1

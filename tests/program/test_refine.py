@@ -115,6 +115,9 @@ def test_cli_refine_on_a_plant_and_from_a_run(setup, tmp_path, capsys):
         assert (d / "REFINE_TEST.LS").is_file() and (d / "run.parquet").is_file()
         assert (d / "metrics.json").is_file()
     assert (tmp_path / "ref" / "refine.json").is_file()
+    cap = line["capability"]            # program/capability.py: over every run
+    assert cap["runs"] == len(line["iterations"]) and len(cap["joints"]) == 6
+    assert json.loads((tmp_path / "ref" / "refine.json").read_text())["capability"] == cap
     # one step from a recorded run: its metrics, and the next program (not yet run)
     run0 = tmp_path / "ref" / "iter_00" / "run.parquet"
     main([*common, "--achieved", str(run0), "--out", str(tmp_path / "one"), "--json"])

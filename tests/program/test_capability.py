@@ -1,0 +1,125 @@
+"""The joint acceleration capability learned from runs (``program/capability.py``): against
+plants whose filter (hence limit ``v_max / τ``) the test knows and the estimator does not."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from humrep_lab.motion.trajectory import Trajectory
+from humrep_lab.program.capability import (
+    CapabilitySettings,
+    estimate_capability,
+    peak_acceleration,
+)
+from humrep_lab.program.motion_program import build_program, to_tp
+from humrep_lab.program.refine import Desired, refine
+from humrep_lab.robot import fk, m20ia
+from instruments.fanuc.controller_model import ControllerSettings, simulate
+from tests.program.test_motion_program import T_EE_H, mapped
+
+MODEL = m20ia()
+C = CapabilitySettings()
+
+
+def _refined(speed: float, tau: float):
+    """The synthetic sinusoids ``speed`` x faster (accelerations x speed²), refined (3) on a
+    plant with filter ``tau``: (capability dict of the last iteration, desired peak, limit)."""
+    t, q = mapped(500)
+    t = t / speed
+    trial = Trajectory(times=t, T_lab_humerus=fk(MODEL, q, T_EE_H), activity="JJ",
+                       source="synthetic", humerus_length=0.3)
+    desired = Desired(times=t, q=q, T_EE_H=T_EE_H, humerus_length=0.3)
+    plant = ControllerSettings(accel_time_s=tau)
+
+    def execute(p):
+        run = simulate(to_tp(p)[0], settings=plant)
+        return run.times, run.q
+
+    its = refine(trial, np.eye(4), desired, build_program(t, q, T_EE_H, 0.3, "CAP"), execute)
+    truth = MODEL.limits.velocity / tau          # the plant's limit: the test's knowledge only
+    return its[-1].metrics["capability"], peak_acceleration(t, q), truth
+
+
+def test_long_filter_plant_limit_found_within_the_estimates_uncertainty():
+    # desired J4 2.4x, J3 1.6x the plant's limit (128 ms filter)
+    cap, D, truth = _refined(2.0, 0.128)
+    assert cap["acceleration_limited"] and cap["runs"] >= C.min_runs
+    limited = [j["joint"] - 1 for j in cap["joints"] if j["limited"]]
+    assert 3 in limited
+    for j in cap["joints"]:
+        if j["saturated"]:
+            # a saturated level is reached by >= 2 runs within c of each other and the plant
+            # never exceeds its limit (ITP checks): the limit lies in [â, â / (1 - c)]
+            est = j["limit_rad_s2"]
+            assert (1 - C.consistency) * truth[j["joint"] - 1] <= est \
+                <= truth[j["joint"] - 1] * (1 + 1e-3)
+            assert j["spread_rad_s2"] <= C.consistency * est + 1e-9
+    F = cap["slow_down"]
+    # its own inequality, smallest F: equality on the worst limited joint
+    ratios = np.array([cap["joints"][j]["ratio"] for j in limited])
+    assert np.all(ratios / F ** 2 <= 1 / (1 + C.margin) + 1e-3)
+    assert np.max(ratios) / F ** 2 == pytest.approx(1 / (1 + C.margin), rel=1e-3)
+    # slowed by F the desired is within the plant's true limit on those joints
+    assert np.all(D[limited] / F ** 2 <= truth[limited])
+    assert cap["loads_scale"] == pytest.approx(1 / F ** 2, rel=1e-3)
+    assert "--slow-down" in cap["recommendation"]
+
+
+def test_no_alarm_when_the_desired_is_within_a_short_filter_plants_limit():
+    # desired at most 0.81x the limit of a 64 ms plant (whose ripple still reaches it)
+    cap, D, truth = _refined(1.65, 0.064)
+    assert np.all(truth > D)
+    assert not cap["acceleration_limited"]
+    assert cap["slow_down"] is None and cap["recommendation"] is None
+
+
+def test_estimate_needs_repeated_saturation_at_the_top_level():
+    v = MODEL.limits.velocity
+    D = 1.5 * v / 0.1
+    one = estimate_capability(D, [v / 0.1], v)
+    assert not one.limited.any()                      # one run: no evidence of a limit
+    peaks = np.array([v / 0.1, 0.97 * v / 0.1])
+    peaks[:, 0] *= 0.5                                # J1 only attenuated: below the level
+    cap = estimate_capability(D, peaks, v)
+    assert cap.saturated.tolist() == [False, True, True, True, True, True]
+    assert cap.limited[1:].all() and not cap.limited[0]
+    np.testing.assert_allclose(cap.spread[1:], 0.03 * v[1:] / 0.1)
+    assert cap.slow_down == pytest.approx(np.sqrt(1.5 * (1 + C.margin)))
+    # within (1 + c) of the estimate: saturated but not limited
+    assert not estimate_capability(1.05 * v / 0.1, peaks, v).limited.any()
+
+
+def test_no_false_alarm_on_the_real_box_lift(realdata):
+    """The pyomeca box lift on plant 1 (125 ms): this mapping asks for at most 0.77 x its limit."""
+    from humrep_lab.geometry import make_pose
+    from humrep_lab.mapping.optimize import map_trajectory
+    from humrep_lab.motion.io import read_trajectory
+    from humrep_lab.motion.kinematics import resample
+    from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
+    from instruments.fanuc.plant import random_plant
+
+    path = realdata / "pyomeca-boxlift" / "markers_analogs.c3d"
+    if not path.is_file():
+        pytest.skip(f"{path} not found")
+    traj = resample(read_trajectory(path, side="right"), 200.0)
+    keep = traj.times - traj.times[0] <= 3.0 + 1e-9
+    traj = traj.replace(times=traj.times[keep], T_lab_humerus=traj.T_lab_humerus[keep],
+                        T_lab_thorax=None if traj.T_lab_thorax is None
+                        else traj.T_lab_thorax[keep], events={}, activity="JL")
+    traj = smooth_gaussian(smooth_butterworth(traj, 6.0, 4))
+    length = traj.humerus_length_or_default
+    r = map_trajectory(traj.times, traj.T_lab_humerus, make_pose(np.eye(3), [0, 0, 0.25]))
+    desired = Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
+    plant = random_plant(1).controller_settings()
+
+    def execute(p):
+        run = simulate(to_tp(p)[0], settings=plant)
+        return run.times, run.q
+
+    its = refine(traj, r.T_R_MC, desired, build_program(r.times, r.q, r.T_EE_H, length, "BL"),
+                 execute)
+    truth = MODEL.limits.velocity / plant.accel_time_s
+    assert np.max(peak_acceleration(r.times, r.q) / truth) < 0.8     # measured 0.77
+    for it in its:
+        assert not it.metrics["capability"]["acceleration_limited"]
