@@ -17,7 +17,12 @@ model inversion while the tempo is off) and with the earlier pointwise update
 off). Every line also says how far the desired joint accelerations exceed the plant's joint
 acceleration limit (v_max / the plant's filter length; ground truth, for the benchmark's
 explanation only): ``desired_peak_acceleration_over_limit`` per joint over the whole trial and
-``at_load_peaks`` (the largest within ±50 ms of each desired load peak).
+``at_load_peaks`` (the largest within ±50 ms of each desired load peak), and next to it
+``capability_estimate``: what the refiner estimated from the runs alone
+(``program/capability.py``: per joint desired peak / estimated capability, which joints it
+found acceleration-limited, the slow-down it recommends, and the estimate over the truth).
+For a ``refine`` cell with a recommendation, a ``refine_slowed/...`` line: the trial slowed
+by that F, refined at most 3 times (does it then meet every goal?).
 
 ``--raw`` keeps the trials as they are (Gaussian smoothing only); by default they are first
 low-passed as the study's desired data were at capture (AADL: 4th-order Butterworth, 6 Hz, §2.1)
@@ -63,6 +68,31 @@ def _path(p: Path) -> Path:
     if p.exists():
         return p
     return Path("/work/shared/realdata") / p.relative_to(bench_mapping.REALDATA)
+
+
+def _slowed(name, traj, r, length, F, execute, seed, raw) -> None:
+    """The trial slowed by the recommended F (time x F, as ``motion convert --slow-down``
+    does; the mapping is the same poses on the slower clock), refined at most 3 times."""
+    F = float(np.ceil(F * 100) / 100)           # as the recommendation prints it
+    t0 = float(traj.times[0])
+    slow = traj.replace(times=t0 + F * (traj.times - t0),
+                        events={k: tuple(t0 + F * (np.asarray(v) - t0))
+                                for k, v in traj.events.items()})
+    times = t0 + F * (r.times - t0)
+    desired = Desired(times=times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
+    t1 = time.perf_counter()
+    mp = build_program(times, r.q, r.T_EE_H, length, "BENCH")
+    its = refine(slow, r.T_R_MC, desired, mp, execute, RefineSettings(iterations=3))
+    met = [it.index for it in its if goals_met(it.metrics)]
+    best = best_iteration(its).metrics
+    emit(f"refine_slowed/{name}/plant{seed}", len(traj), time.perf_counter() - t1,
+         prefilter_hz=None if raw else 6.0, slow_down=F,
+         goals_met_at_iteration=met[0] if met else None,
+         capability_after=its[-1].metrics["capability"]["slow_down"],
+         best={"duration_error_percent": best["duration_error_percent"],
+               "nmae_percent": best["nmae_percent"],
+               "loads_error_at_peak_percent": {k: v["error_at_peak_percent"]
+                                               for k, v in best["loads"].items()}})
 
 
 def main() -> None:
@@ -111,6 +141,7 @@ def main() -> None:
             seconds_ = time.perf_counter() - t0
             met = [it.index for it in its if goals_met(it.metrics)]
             best = best_iteration(its)
+            cap = its[-1].metrics["capability"]     # estimated from the runs (capability.py)
             emit(f"{label}/{name}/plant{seed}", len(traj), seconds_,
                  prefilter_hz=None if raw else 6.0,
                  plant=random_plant(seed).as_dict(),
@@ -118,6 +149,13 @@ def main() -> None:
                      "all": [round(float(x), 3) for x in np.abs(qdd).max(axis=0) / limit],
                      "at_load_peaks": [round(float(x), 3)
                                        for x in np.abs(qdd[near]).max(axis=0) / limit]},
+                 capability_estimate={
+                     "ratio": [j["ratio"] for j in cap["joints"]],
+                     "limited": [j["limited"] for j in cap["joints"]],
+                     "slow_down": cap["slow_down"],
+                     "limit_over_truth": [round(j["limit_rad_s2"] / float(lim), 3)
+                                          for j, lim in zip(cap["joints"], limit,
+                                                            strict=True)]},
                  goals_met_at_iteration=met[0] if met else None,
                  kinematic_goals_met_at_iteration=next(
                      (it.index for it in its if it.metrics["kinematic_goals_met"]
@@ -131,6 +169,8 @@ def main() -> None:
                                   k: v["error_at_peak_percent"]
                                   for k, v in it.metrics["loads"].items()}}
                              for it in its])
+            if label == "refine" and cap["slow_down"] is not None:
+                _slowed(name, traj, r, length, cap["slow_down"], execute, seed, raw)
 
 
 if __name__ == "__main__":
