@@ -7,19 +7,19 @@ goals, whatever it programs. This module tells the lab so, from the runs alone (
 on the controller's clock — a plant, the joint stream), never from the controller's constants.
 
 Per run and joint (FANUC convention, the axes the controller limits; rad/s²) the **peak
-achieved acceleration** ``P_rj = max |q̈|`` of the run (second differences of the run's own
-samples, ITP-rate on the controller). The robot did reach it, so ``â_j = max_r P_rj`` is a
-lower bound of the capability. It is taken as the capability itself only when the runs show
-*saturation*: at least ``min_runs`` runs peak within ``consistency`` (c) of ``â_j`` (the
-level is reached again and again while the refinement changes the program — a limit, not one
-program's chance), that level is the highest any joint showed relative to its speed limit
-(within c: a moving-average filter of length τ limits every joint to ``v_max,j / τ``, so the
-joint that reaches ``â_j / v_max,j`` highest is the one at the filter's limit; a joint merely
-attenuated by the filter stays below it), **and** the desired peak ``D_j`` (the mapped joints'
-``max |q̈|`` over the program's frames) is above it. The spread of those runs' peaks (≤ c·â)
-is the estimate's uncertainty. A joint is *acceleration-limited* when saturated and
-``D_j > (1 + c) · â_j``: beyond the uncertainty. Per-axis limits of other ratios would be
-missed (no false alarm, a missed one).
+achieved acceleration** ``P_rj`` of the run: the highest ``|q̈|`` (second differences of the
+run's own samples, ITP-rate on the controller) held for two consecutive samples. The robot did
+reach it, so ``â_j = max_r P_rj`` is a lower bound of the capability. It is taken as the
+capability itself only when the runs show *saturation*: at least ``min_runs`` runs peak within
+``consistency`` (c) of ``â_j`` (the level is reached again and again while the refinement
+changes the program — a limit, not one program's chance), that level is the highest any joint
+showed relative to its speed limit (within c: a moving-average filter of length τ limits every
+joint to ``v_max,j / τ``, so the joint that reaches ``â_j / v_max,j`` highest is the one at the
+filter's limit; a joint merely attenuated by the filter stays below it), **and** the desired
+peak ``D_j`` (the mapped joints' ``max |q̈|`` over the program's frames) is above it. The
+spread of those runs' peaks (≤ c·â) is the estimate's uncertainty. A joint is *acceleration-
+limited* when saturated and ``D_j > (1 + c) · â_j``: beyond the uncertainty. Per-axis limits of
+other ratios would be missed (no false alarm, a missed one).
 
 The recommendation, when some joint is limited: the smallest slow-down ``F`` (recorded time ×
 F: desired accelerations × 1/F², speeds × 1/F) with ``D_j / F² ≤ â_j / (1 + margin)`` on every
@@ -51,12 +51,17 @@ class CapabilitySettings:
     """Runs that must reach that level before it is taken as the capability."""
     margin: float = 0.10
     """The recommended slow-down brings the desired peaks to 1 / (1 + margin) of the estimate."""
+    sustain: int = 2
+    """A run's peak is the highest |q̈| held for this many consecutive samples: a one-sample
+    spike (a measured stream's noise; the plants' positions show one-tick excursions up to 9 %
+    above the limit their speed check holds) is not the robot's capability."""
 
     def __post_init__(self) -> None:
-        if not (0 < self.consistency < 1 and self.min_runs >= 1 and 0 <= self.margin < 1):
-            raise HumrepError(f"consistency in (0, 1), min_runs >= 1 and margin in [0, 1) "
-                              f"expected, got {self.consistency}, {self.min_runs}, "
-                              f"{self.margin}")
+        if not (0 < self.consistency < 1 and self.min_runs >= 1 and 0 <= self.margin < 1
+                and self.sustain >= 1):
+            raise HumrepError(f"consistency in (0, 1), min_runs >= 1, margin in [0, 1) and "
+                              f"sustain >= 1 expected, got {self.consistency}, "
+                              f"{self.min_runs}, {self.margin}, {self.sustain}")
 
 
 def joint_accelerations(t: Array, q: Array) -> Array:
@@ -75,9 +80,15 @@ def joint_accelerations(t: Array, q: Array) -> Array:
     return urdf_to_fanuc(a)
 
 
-def peak_acceleration(t: Array, q: Array) -> Array:
-    """Peak |joint acceleration| (6,) rad/s², FANUC convention, of a run or a trajectory."""
-    return np.abs(joint_accelerations(t, q)).max(axis=0)
+def peak_acceleration(t: Array, q: Array, sustain: int = 1) -> Array:
+    """Peak |joint acceleration| (6,) rad/s², FANUC convention, of a run or a trajectory:
+    the highest level held for ``sustain`` consecutive samples (1: the plain maximum)."""
+    a = np.abs(joint_accelerations(t, q))
+    if sustain > 1:
+        if len(a) < sustain:
+            raise HumrepError(f"joints: {len(a) + 2} samples, at least {sustain + 2} expected")
+        a = np.lib.stride_tricks.sliding_window_view(a, sustain, axis=0).min(axis=-1)
+    return a.max(axis=0)
 
 
 @dataclass(frozen=True, eq=False)

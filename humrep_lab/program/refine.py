@@ -637,7 +637,12 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
     every goal is met or ``settings.iterations`` refinements were made. ``execute`` is the only
     view of the robot (a plant, the controller's joint stream); ``verify_settings`` those of
     the verification that scores each run (e.g. the trial's trim, a known clock)."""
-    from humrep_lab.program.capability import desired_peak, estimate_capability, peak_acceleration
+    from humrep_lab.program.capability import (
+        CapabilitySettings,
+        desired_peak,
+        estimate_capability,
+        peak_acceleration,
+    )
 
     model = model or m20ia()
     state = RefineState(min_segment_s=initial.settings.min_segment)
@@ -661,7 +666,7 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
         metrics["score"] = round(score(metrics), 4)
         metrics["goal_score"] = round(goal_score(metrics), 4)
         # the acceleration capability the runs so far show (program/capability.py)
-        run_peaks.append(peak_acceleration(run_t, run_q))
+        run_peaks.append(peak_acceleration(run_t, run_q, CapabilitySettings().sustain))
         metrics["capability"] = estimate_capability(
             d_peak, run_peaks, model.limits.velocity).as_dict()
         if k > 0:       # how this iteration's waypoints were learned from the previous runs

@@ -94,6 +94,7 @@ def run_refine(args: argparse.Namespace) -> int:
     from humrep_lab.fileio import write_json
     from humrep_lab.motion.formats.seed import read_joint_table
     from humrep_lab.program.capability import (
+        CapabilitySettings,
         desired_peak,
         estimate_capability,
         peak_acceleration,
@@ -154,7 +155,8 @@ def run_refine(args: argparse.Namespace) -> int:
         metrics["goal_score"] = round(goal_score(metrics), 4)
         metrics["capability"] = estimate_capability(
             desired_peak(desired.times, desired.q, mp.indices),
-            [peak_acceleration(run_t, run_q)], m20ia().limits.velocity).as_dict()
+            [peak_acceleration(run_t, run_q, CapabilitySettings().sustain)],
+            m20ia().limits.velocity).as_dict()
         _write_iteration(out, 0, mp, run_t, run_q, metrics)
         rows.append({"iteration": 0, **metrics})
         state = RefineState(mp.settings.min_segment, peak_times_s=tuple(

@@ -49,8 +49,10 @@ def test_long_filter_plant_limit_found_within_the_estimates_uncertainty():
     assert 3 in limited
     for j in cap["joints"]:
         if j["saturated"]:
-            # a saturated level is reached by >= 2 runs within c of each other and the plant
-            # never exceeds its limit (ITP checks): the limit lies in [â, â / (1 - c)]
+            # the plant's ITP check keeps every tick's acceleration within its limit, and the
+            # estimate is a level held for two samples (no one-tick excursion): â <= L; a
+            # saturated level is reached by >= 2 runs within c of each other: â >= (1 - c) L
+            # (measured here 0.98 and 1.00 of the truth on J3, J4)
             est = j["limit_rad_s2"]
             assert (1 - C.consistency) * truth[j["joint"] - 1] <= est \
                 <= truth[j["joint"] - 1] * (1 + 1e-3)
