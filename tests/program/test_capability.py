@@ -125,3 +125,45 @@ def test_no_false_alarm_on_the_real_box_lift(realdata):
     assert np.max(peak_acceleration(r.times, r.q) / truth) < 0.8     # measured 0.77
     for it in its:
         assert not it.metrics["capability"]["acceleration_limited"]
+
+
+def test_cli_prints_the_recommendation_and_keeps_the_exit_code(tmp_path, capsys):
+    import json
+
+    import pandas as pd
+
+    from humrep_lab.cli import main
+    from humrep_lab.manifest import write_manifest
+    from humrep_lab.motion.io import write_trajectory
+    from instruments.fanuc.plant import PlantConstants, save_plant
+
+    t, q = mapped(500)
+    t = t / 2.0                                   # desired J4 2.4x a 128 ms plant's limit
+    trial = Trajectory(times=t, T_lab_humerus=fk(MODEL, q, T_EE_H), activity="JJ",
+                       source="synthetic", humerus_length=0.3)
+    write_trajectory(trial, tmp_path / "trial_JJ.parquet")
+    pd.DataFrame({"t": t, **{f"q{k + 1}": q[:, k] for k in range(6)}}).to_parquet(
+        tmp_path / "trial.joints.parquet", index=False)
+    (tmp_path / "trial.mapping.json").write_text(json.dumps({
+        "T_EE_H": T_EE_H.tolist(), "humerus_length_m": 0.3, "feasible": True,
+        "placement": {"T_R_MC": np.eye(4).tolist()}}))
+    write_manifest(tmp_path, "trial", "map", ["trial.joints.parquet", "trial.mapping.json"],
+                   feasible=True, settings={})
+    assert main(["program", str(tmp_path), "--out", str(tmp_path / "prog"),
+                 "--name", "CAP"]) == 0
+    save_plant(PlantConstants(min_segment_s=0.024, accel_time_s=0.128, lookahead=4,
+                              cnt_overlap_scale=1.0, fine_settle_s=0.016,
+                              round_time_to_itp=True), tmp_path / "plant.toml")
+    capsys.readouterr()
+    code = main(["program", "refine", "--desired", str(tmp_path / "trial_JJ.parquet"),
+                 "--mapping", str(tmp_path / "trial.mapping.json"),
+                 "--program", str(tmp_path / "prog" / "CAP.LS"),
+                 "--plant", str(tmp_path / "plant.toml"), "--out", str(tmp_path / "ref")])
+    out = capsys.readouterr().out
+    doc = json.loads((tmp_path / "ref" / "refine.json").read_text())
+    assert code == (0 if doc["goals_met"] else 1)          # unchanged by the recommendation
+    cap = doc["capability"]
+    assert cap["acceleration_limited"] and cap["slow_down"] > 1
+    line = next(x for x in out.splitlines() if x.startswith("capability: "))
+    assert f"--slow-down {np.ceil(cap['slow_down'] * 100) / 100:.2f}" in line
+    assert "not applied" in line
