@@ -94,25 +94,11 @@ def test_estimate_needs_repeated_saturation_at_the_top_level():
 
 def test_no_false_alarm_on_the_real_box_lift(realdata):
     """The pyomeca box lift on plant 1 (125 ms): this mapping asks for at most 0.77 x its limit."""
-    from humrep_lab.geometry import make_pose
-    from humrep_lab.mapping.optimize import map_trajectory
-    from humrep_lab.motion.io import read_trajectory
-    from humrep_lab.motion.kinematics import resample
-    from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
     from instruments.fanuc.plant import random_plant
+    from tests.program.test_refine import real_boxlift
 
-    path = realdata / "pyomeca-boxlift" / "markers_analogs.c3d"
-    if not path.is_file():
-        pytest.skip(f"{path} not found")
-    traj = resample(read_trajectory(path, side="right"), 200.0)
-    keep = traj.times - traj.times[0] <= 3.0 + 1e-9
-    traj = traj.replace(times=traj.times[keep], T_lab_humerus=traj.T_lab_humerus[keep],
-                        T_lab_thorax=None if traj.T_lab_thorax is None
-                        else traj.T_lab_thorax[keep], events={}, activity="JL")
-    traj = smooth_gaussian(smooth_butterworth(traj, 6.0, 4))
-    length = traj.humerus_length_or_default
-    r = map_trajectory(traj.times, traj.T_lab_humerus, make_pose(np.eye(3), [0, 0, 0.25]))
-    desired = Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
+    traj, r, desired = real_boxlift(realdata)
+    length = desired.humerus_length
     plant = random_plant(1).controller_settings()
 
     def execute(p):

@@ -175,19 +175,14 @@ def test_refine_settings_reject_unknown_updates():
 
 
 @pytest.mark.timeout(300)
-def test_norm_optimal_update_beats_the_pointwise_one_on_a_real_trial(realdata):
-    """The pyomeca box lift (3 s, low-passed at 6 Hz as the study's desired data, Gaussian
-    smoothed), one tool frame, on three drawn plants: the best iteration's acceleration nMAE
-    is lower on every plant, and the worst load error at peak lower over the plants, with the
-    norm-optimal update through the planner's model than with the pointwise update (0.7 x the
-    waypoint's own error)."""
+def real_boxlift(realdata):
+    """(trial, mapping result, Desired) of the pyomeca box lift: 3 s at 200 Hz, low-passed at
+    6 Hz as the study's desired data, Gaussian smoothed, one tool frame (skips when absent)."""
     from humrep_lab.geometry import make_pose
     from humrep_lab.mapping.optimize import map_trajectory
     from humrep_lab.motion.io import read_trajectory
     from humrep_lab.motion.kinematics import resample
     from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
-    from humrep_lab.program.refine import RefineSettings, best_iteration
-    from instruments.fanuc.plant import random_plant
 
     path = realdata / "pyomeca-boxlift" / "markers_analogs.c3d"
     if not path.is_file():
@@ -200,8 +195,20 @@ def test_norm_optimal_update_beats_the_pointwise_one_on_a_real_trial(realdata):
     traj = smooth_gaussian(smooth_butterworth(traj, 6.0, 4))
     length = traj.humerus_length_or_default
     r = map_trajectory(traj.times, traj.T_lab_humerus, make_pose(np.eye(3), [0, 0, 0.25]))
-    desired = Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
-    mp = build_program(r.times, r.q, r.T_EE_H, length, "BOXLIFT")
+    return traj, r, Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
+
+
+def test_norm_optimal_update_beats_the_pointwise_one_on_a_real_trial(realdata):
+    """The pyomeca box lift (3 s, low-passed at 6 Hz as the study's desired data, Gaussian
+    smoothed), one tool frame, on three drawn plants: the best iteration's acceleration nMAE
+    is lower on every plant, and the worst load error at peak lower over the plants, with the
+    norm-optimal update through the planner's model than with the pointwise update (0.7 x the
+    waypoint's own error)."""
+    from humrep_lab.program.refine import RefineSettings, best_iteration
+    from instruments.fanuc.plant import random_plant
+
+    traj, r, desired = real_boxlift(realdata)
+    mp = build_program(r.times, r.q, r.T_EE_H, desired.humerus_length, "BOXLIFT")
 
     def worst(m):
         n = m["nmae_percent"]
