@@ -127,11 +127,12 @@ class Capability:
         if f is None:
             return None
         js = ", ".join(f"J{j + 1} {self.ratio[j]:.2f}x" for j in np.flatnonzero(self.limited))
+        arg = f"--slow-down {np.ceil(f * 100) / 100:.2f}"
         return (f"the desired accelerations exceed what the robot showed in {self.runs} runs "
                 f"({js} its apparent limit): no program can reach them; slow the trial down "
-                f"by F = {f:.2f} (humrep motion convert --slow-down {np.ceil(f * 100) / 100:.2f})"
-                f" — it also scales the accelerations and the inertial loads by 1/F^2 = "
-                f"{1.0 / f ** 2:.2f}: your decision, not applied")
+                f"by F = {f:.2f} (humrep map {arg}, or motion convert {arg}, then a new "
+                f"program) — it also scales the accelerations and the inertial loads by "
+                f"1/F^2 = {1.0 / f ** 2:.2f}: your decision, not applied")
 
     def as_dict(self) -> dict:
         """JSON form (rad/s², FANUC convention)."""
