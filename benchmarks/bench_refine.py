@@ -73,7 +73,7 @@ def _path(p: Path) -> Path:
 def _slowed(name, traj, r, length, F, execute, seed, raw) -> None:
     """The trial slowed by the recommended F (time x F, as ``motion convert --slow-down``
     does; the mapping is the same poses on the slower clock), refined at most 3 times."""
-    F = float(np.ceil(F * 100) / 100)           # as the recommendation prints it
+    F = float(np.ceil(F * 100 - 1e-9) / 100)    # as the recommendation prints it
     t0 = float(traj.times[0])
     slow = traj.replace(times=t0 + F * (traj.times - t0),
                         events={k: tuple(t0 + F * (np.asarray(v) - t0))

@@ -127,7 +127,8 @@ class Capability:
         if f is None:
             return None
         js = ", ".join(f"J{j + 1} {self.ratio[j]:.2f}x" for j in np.flatnonzero(self.limited))
-        arg = f"--slow-down {np.ceil(f * 100) / 100:.2f}"
+        f = float(np.ceil(f * 100 - 1e-9) / 100)           # rounded up: still enough
+        arg = f"--slow-down {f:.2f}"
         return (f"the desired accelerations exceed what the robot showed in {self.runs} runs "
                 f"({js} its apparent limit): no program can reach them; slow the trial down "
                 f"by F = {f:.2f} (humrep map {arg}, or motion convert {arg}, then a new "

@@ -151,5 +151,5 @@ def test_cli_prints_the_recommendation_and_keeps_the_exit_code(tmp_path, capsys)
     cap = doc["capability"]
     assert cap["acceleration_limited"] and cap["slow_down"] > 1
     line = next(x for x in out.splitlines() if x.startswith("capability: "))
-    assert f"--slow-down {np.ceil(cap['slow_down'] * 100) / 100:.2f}" in line
+    assert f"--slow-down {np.ceil(cap['slow_down'] * 100 - 1e-9) / 100:.2f}" in line
     assert "not applied" in line
