@@ -284,6 +284,7 @@ def measure(desired: Desired, mp: MotionProgram, run_t: Array, run_q: Array,
             t_last = t_rec[k]
         else:
             reliable[k] = False
+    _reject_outliers(p, t_rec, reliable, settings.gate_s)
     if reliable.sum() < 2:
         raise HumrepError("refinement: fewer than 2 waypoints measured in the run (does the "
                           "run belong to this program?)")
@@ -300,6 +301,23 @@ def measure(desired: Desired, mp: MotionProgram, run_t: Array, run_q: Array,
     return Measurement(p=p, reliable=reliable, offset_s=offset, timing_error_s=err,
                        achieved_s=achieved, q_at_pass=q_at, floor_s=floor, q_at_time=q_time,
                        typical_excess_s=typical, run_t=run_t, run_q=run_q)
+
+
+def _reject_outliers(p: Array, t: Array, reliable: NDArray[np.bool_], gate_s: float) -> None:
+    """Mark unreliable (in place) the pass times ``p`` whose lag ``p - t`` departs from the
+    median of its 5 measured neighbours by more than ``gate_s`` and 3 robust deviations: a
+    crossing of the same hyperplane at another time (e.g. on the way to the first waypoints),
+    which would shift every later programmed time by its error and the tempo."""
+    from scipy.ndimage import median_filter
+
+    r = np.flatnonzero(reliable)
+    if len(r) < 5:
+        return
+    lag = p[r] - t[r]
+    dev = np.abs(lag - median_filter(lag, size=5, mode="mirror"))
+    bad = dev > max(gate_s, 3.0 * 1.4826 * float(np.median(dev)))
+    if (~bad).sum() >= 2:
+        reliable[r[bad]] = False
 
 
 def _fit_spacing(D: Array, a: Array) -> tuple[float, float]:
@@ -324,6 +342,18 @@ def _fit_spacing(D: Array, a: Array) -> tuple[float, float]:
     # a floor only when it explains the spacings clearly better than a constant excess
     if limited.sum() < max(5, 0.25 * len(D)) or cost[i, j] > 0.8 * without:
         return g0, float("nan")
+    # ... also over sums of consecutive segments (a pass time blends its neighbouring
+    # segments': with a few longer segments among uniform ones the smear makes a floor fit
+    # the single spacings better although the sums show the gap)
+    w = 3
+    if len(D) >= w:
+        Dw = np.lib.stride_tricks.sliding_window_view(D, w)
+        aw = np.lib.stride_tricks.sliding_window_view(a, w).sum(axis=1)
+        floor_w = np.abs(aw - np.maximum(F, Dw + g).sum(axis=1)).sum()
+        gw = float(np.median(aw - Dw.sum(axis=1))) / w
+        const_w = np.abs(aw - Dw.sum(axis=1) - w * gw).sum()
+        if floor_w > 0.8 * const_w:
+            return max(gw, 0.0), float("nan")
     return g, F
 
 

@@ -223,3 +223,49 @@ def test_norm_optimal_update_beats_the_pointwise_one_on_a_real_trial(realdata):
     # 23.0 % summed), and every goal met at least as often
     assert sum(loads_new) < sum(loads_old), (loads_old, loads_new)
     assert met_new >= met_old and met_new >= 1
+
+
+def test_a_uniform_program_on_a_slower_line_with_a_cnt_gap_learns_the_gap_not_a_floor(setup):
+    """The demo's case: waypoints every 25 ms (ITP-rounded to 24/32 ms) on a plant whose line
+    time (25.1 ms) is above the planner's and whose CNT points each lose 6 % of its 97 ms
+    filter (a 5.8 ms gap). Every segment runs at its programmed time + the gap (above the
+    line time), so there is no floor to learn; a floor at the achieved spacing fits the single
+    spacings as well (the filter blends neighbouring segments' pass times) and once halved
+    the waypoints."""
+    from humrep_lab.program.motion_program import time_program
+    from humrep_lab.program.refine import RefineState, refine_step
+
+    _trial, desired, base = setup
+    t, q = desired.times, desired.q
+    idx = np.r_[np.arange(0, len(t) - 1, 5), len(t) - 1]
+    mp = time_program(t, q, fk(MODEL, q, T_EE_H), idx, T_EE_H, L, "UNIFORM", base.subsample,
+                      base.settings, MODEL)
+    assert set(np.round(mp.durations_s * 1e3)) == {24.0, 32.0}
+    plant = PlantConstants(min_segment_s=0.0251, accel_time_s=0.0969, lookahead=6,
+                           cnt_overlap_scale=0.94, fine_settle_s=0.02, round_time_to_itp=True)
+    run = simulate(to_tp(mp)[0], settings=plant.controller_settings())
+    m = measure(desired, mp, run.times, run.q)
+    gap = (1.0 - plant.cnt_overlap_scale) * plant.accel_time_s         # ground truth
+    # pass times interpolate crossings between 8 ms ITP samples; the gap is a median of ~90
+    # spacings: a quarter period bounds its error
+    assert m.typical_excess_s == pytest.approx(gap, abs=0.002)
+    # no segment was held by the line time (24 + 5.8 > 25.1 ms): no floor above it
+    assert not np.isfinite(m.floor_s) or m.floor_s <= plant.min_segment_s + 0.002
+    nxt = refine_step(desired, mp, m, RefineState(min_segment_s=mp.settings.min_segment))
+    assert len(nxt.q) > 0.6 * len(mp.q)                                 # not halved
+
+
+def test_a_pass_time_on_another_crossing_is_not_measured():
+    """A waypoint matched to a crossing of its hyperplane 180 ms early (on the way to the
+    first waypoints) would move every later programmed time by 180 ms and bias the tempo."""
+    from humrep_lab.program.refine import RefineSettings, _reject_outliers
+
+    t = np.arange(40) * 0.025
+    rng = np.random.default_rng(3)
+    p = t + 0.19 + rng.normal(0.0, 0.002, len(t))
+    p[[0, 17]] -= 0.18
+    reliable = np.ones(len(t), dtype=bool)
+    reliable[5] = False
+    _reject_outliers(p, t, reliable, RefineSettings().gate_s)
+    assert not reliable[0] and not reliable[17] and not reliable[5]
+    assert reliable.sum() == len(t) - 3
