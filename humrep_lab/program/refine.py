@@ -327,7 +327,10 @@ def _fit_spacing(D: Array, a: Array) -> tuple[float, float]:
     over a grid (1 ms), ``g >= 0`` (a controller does not run segments faster than
     programmed: a negative fit is pass-time noise, and it once inflated ``F`` to 39 ms on a
     26 ms plant, dropping a third of the jog's waypoints). ``F`` is NaN when no segment is
-    limited by it."""
+    limited by it, or when it does not also fit sums of 3 consecutive (measured) segments
+    clearly better than the constant excess: with one programmed time a floor at the achieved
+    spacing and a gap of the excess fit alike, and the gap is the cautious reading (a floor
+    drops waypoints; it once halved the demo's 154)."""
     if len(D) < 3:
         return 0.0, float("nan")
     gs = np.arange(0.0, 0.060, 0.001)
