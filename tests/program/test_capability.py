@@ -136,7 +136,7 @@ def test_cli_prints_the_recommendation_and_keeps_the_exit_code(tmp_path, capsys)
     write_manifest(tmp_path, "trial", "map", ["trial.joints.parquet", "trial.mapping.json"],
                    feasible=True, settings={})
     assert main(["program", str(tmp_path), "--out", str(tmp_path / "prog"),
-                 "--name", "CAP"]) == 0
+                 "--name", "CAP", "--waypoints", "nonuniform"]) == 0
     save_plant(PlantConstants(min_segment_s=0.024, accel_time_s=0.128, lookahead=4,
                               cnt_overlap_scale=1.0, fine_settle_s=0.016,
                               round_time_to_itp=True), tmp_path / "plant.toml")
