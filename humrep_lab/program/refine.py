@@ -58,7 +58,7 @@ from humrep_lab.program.motion_program import (
     time_program,
 )
 from humrep_lab.robot.kinematics import fk
-from humrep_lab.robot.limits import velocity_utilisation
+from humrep_lab.robot.limits import clip_to_position_limits, velocity_utilisation
 from humrep_lab.robot.model import RobotModel, m20ia
 from humrep_lab.verify.metrics import LOAD_GOAL_PERCENT
 
@@ -405,6 +405,11 @@ def _merge(C: Array, excess: float, floor: float, q: Array, model: RobotModel
     return np.asarray(keep, dtype=np.intp)
 
 
+LIMIT_MARGIN_RAD = float(np.radians(0.01))
+"""How far inside its position limits a corrected waypoint stays (rad): 0.01°, far above the
+.LS file's 1e-6° rounding of joint values, so the written program is inside the limits too."""
+
+
 def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: RefineState,
                 settings: RefineSettings = RefineSettings(),
                 model: RobotModel | None = None) -> MotionProgram:
@@ -444,7 +449,8 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     else:
         kind = "pointwise_time" if timed else "pointwise_pass"
         step = np.clip(s.path_gain * dq, -s.max_step_rad, s.max_step_rad)
-    q_new = mp.q + step
+    # a correction never takes a waypoint past a joint limit (the program would be refused)
+    q_new = clip_to_position_limits(mp.q + step, model.limits, LIMIT_MARGIN_RAD)
     # merge segments the controller cannot follow (shorter than the learned floor)
     keep_pos = _merge(C_new, excess, state.min_segment_s, q_new, model)
     merged = np.diff(keep_pos) - 1

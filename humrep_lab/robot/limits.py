@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from humrep_lab.robot.conventions import urdf_to_fanuc
+from humrep_lab.robot.conventions import fanuc_to_urdf, urdf_to_fanuc
 from humrep_lab.robot.model import JointLimits
 
 Array = NDArray[np.float64]
@@ -19,6 +19,16 @@ def position_margin(q_urdf: ArrayLike, limits: JointLimits) -> Array:
     """Signed distance (rad) to the nearer position limit per joint (..., 6); < 0 is outside."""
     j = urdf_to_fanuc(q_urdf)
     return np.minimum(j - limits.lower, limits.upper - j)
+
+
+def clip_to_position_limits(q_urdf: ArrayLike, limits: JointLimits,
+                            margin_rad: float = 0.0) -> Array:
+    """``q_urdf`` (..., 6) with every joint moved inside its position limit by at least
+    ``margin_rad``, the limits applied in the controller's convention (J3 = θ3 − θ2, so
+    clipping J2 keeps the FANUC J3 it had); joints already inside are unchanged."""
+    j = urdf_to_fanuc(q_urdf)
+    j = np.clip(j, limits.lower + margin_rad, limits.upper - margin_rad)
+    return fanuc_to_urdf(j)
 
 
 def within_position_limits(q_urdf: ArrayLike, limits: JointLimits) -> NDArray[np.bool_]:

@@ -279,3 +279,33 @@ def test_a_pass_time_on_another_crossing_is_not_measured():
     _reject_outliers(p, t, reliable, RefineSettings().gate_s)
     assert not reliable[0] and not reliable[17] and not reliable[5]
     assert reliable.sum() == len(t) - 3
+
+
+def test_a_correction_never_takes_a_waypoint_past_a_joint_limit(setup):
+    """The demo once refined a waypoint to J5 = −140.12° (limit −140°) and the session stopped
+    on the invalid program: a path correction towards a limit stops inside it."""
+    import dataclasses
+
+    from humrep_lab.program.refine import LIMIT_MARGIN_RAD, RefineSettings, RefineState, refine_step
+    from humrep_lab.robot.conventions import fanuc_to_urdf, urdf_to_fanuc
+    from humrep_lab.robot.limits import position_margin
+
+    _trial, desired, _mp = setup
+    lim = MODEL.limits
+    # the desired moved so that J5 comes within 1° of its lower limit (FANUC convention)
+    j = urdf_to_fanuc(desired.q)
+    j[:, 4] += lim.lower[4] + np.radians(1.0) - j[:, 4].min()
+    near = dataclasses.replace(desired, q=fanuc_to_urdf(j))
+    prog = build_program(near.times, near.q, T_EE_H, L, "LIMIT_TEST")
+    run = _on(ControllerSettings())(prog)
+    m = measure(near, prog, *run)
+    # an achieved J5 5° above the desired everywhere: the pointwise update steps J5 down by
+    # its 3° cap, 2° past the limit where the desired is nearest to it
+    shift = fanuc_to_urdf(np.tile(np.radians([0, 0, 0, 0, 5.0, 0]), (len(prog.q), 1)))
+    m = dataclasses.replace(m, q_at_pass=m.q_at_pass + shift, q_at_time=m.q_at_time + shift)
+    s = RefineSettings(path_update="pointwise")
+    nxt = refine_step(near, prog, m, RefineState(min_segment_s=prog.settings.min_segment), s)
+    margin = position_margin(nxt.q, lim)
+    assert margin.min() >= LIMIT_MARGIN_RAD - 1e-12
+    # it did move: the waypoints nearest the limit sit on the margin
+    assert margin[:, 4].min() == pytest.approx(LIMIT_MARGIN_RAD, abs=1e-9)

@@ -97,3 +97,20 @@ def test_bad_urdf_is_a_clear_error():
         parse_urdf_chain(bad_axis)
     with pytest.raises(InputFormatError, match="no joint leads to link 'tool0'"):
         parse_urdf_chain(MODEL.urdf.replace('child link="tool0"', 'child link="tool9"'))
+
+
+def test_clip_to_position_limits_in_the_controllers_convention():
+    from humrep_lab.robot.conventions import fanuc_to_urdf, urdf_to_fanuc
+    from humrep_lab.robot.limits import clip_to_position_limits, position_margin
+
+    lim = m20ia().limits
+    inside = fanuc_to_urdf(0.5 * (lim.lower + lim.upper))
+    np.testing.assert_array_equal(clip_to_position_limits(inside, lim, 0.01), inside)
+    # FANUC J2 and J3 both past their upper limits by 0.1 rad
+    j = 0.5 * (lim.lower + lim.upper)
+    j[[1, 2]] = lim.upper[[1, 2]] + 0.1
+    got = clip_to_position_limits(fanuc_to_urdf(j), lim, 0.01)
+    # one conversion there and back: a few ulps of the angles
+    np.testing.assert_allclose(urdf_to_fanuc(got)[[1, 2]], lim.upper[[1, 2]] - 0.01,
+                               rtol=0, atol=8 * np.finfo(float).eps * 4)
+    assert position_margin(got, lim).min() >= 0.01 - 1e-12
