@@ -88,14 +88,6 @@ def schedule_at(centres: ArrayLike, tau: float, gap: float = 0.0) -> tuple[Array
     return a, b[1:]
 
 
-def _first_difference(K: int) -> Array:
-    D = np.zeros((K - 1, K))
-    i = np.arange(K - 1)
-    D[i, i] = -1.0
-    D[i, i + 1] = 1.0
-    return D
-
-
 def learning_matrix(blocks: Sequence[tuple[Array, Array]], free: NDArray[np.bool_],
                     lam: float = 0.0, mu: float = 0.0) -> Array:
     """The learning map ``L`` (K, R) of :func:`norm_optimal_step` for ``blocks`` of
@@ -117,7 +109,7 @@ def learning_matrix(blocks: Sequence[tuple[Array, Array]], free: NDArray[np.bool
     A = Hf + lam * scale * np.eye(len(f))
     if mu > 0 and len(f) > 1:
         # differences between consecutive free waypoints (the fixed ends do not move)
-        Df = _first_difference(len(f))
+        Df = np.diff(np.eye(len(f)), axis=0)
         A += mu * scale * Df.T @ Df
     rhs = np.hstack([G[:, f].T * w[None, :] for G, w in blocks])     # (|f|, R)
     L = np.zeros((K, rhs.shape[1]))

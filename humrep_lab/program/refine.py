@@ -141,7 +141,9 @@ class RefineSettings:
     """Extra weight of the frames near the desired loads' peaks (Gaussian bump of height
     this, width ``ilc_peak_width_s``): the loads' error at peak is a single frame's."""
     ilc_peak_width_s: float = 0.03
+    """Width σ (s) of that bump around each desired load peak."""
     ilc_max_step_rad: float = float(np.radians(5.0))
+    """Largest norm-optimal waypoint change per iteration and joint (rad)."""
     spacing_floor: bool = True
     """The line time bounds a segment's *spacing* (programmed time + the time the controller
     adds to every segment, learned from the run): the programmed floor is the spacing floor
@@ -154,7 +156,6 @@ class RefineSettings:
     learn_on_loads: bool = False
     """Which score decides whether an iteration is built upon: the kinematic ``score``
     (False) or the ``goal_score`` with the loads' error at peak (True)."""
-    """Largest norm-optimal waypoint change per iteration and joint (rad)."""
 
     def __post_init__(self) -> None:
         if self.iterations < 0:
@@ -467,13 +468,6 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
                         requested=requested, q_points=q_new[keep_pos])
 
 
-def _rows_at(t_grid: Array, X: Array, t: Array) -> Array:
-    """Rows of ``X`` (M, ...) sampled at ``t_grid`` (M,) linearly interpolated at ``t``."""
-    j = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(t_grid) - 2)
-    f = ((t - t_grid[j]) / (t_grid[j + 1] - t_grid[j]))[:, None]
-    return (1.0 - f) * X[j] + f * X[j + 1]
-
-
 def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None,
                       settings: RefineSettings = RefineSettings(),
                       planner=None, peak_times_s: tuple[float, ...] = ()) -> Array:
@@ -490,6 +484,7 @@ def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None
     from humrep_lab.motion.smoothing import butterworth_filter
     from humrep_lab.program.ilc import norm_optimal_step, schedule_at, waypoint_basis
     from humrep_lab.verify.metrics import GOALS_PERCENT
+    from humrep_lab.verify.signals import interp_rows
     from instruments.fanuc.controller_model import ControllerSettings
 
     s = settings
@@ -520,8 +515,8 @@ def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None
     tt = u + offset
     ok = (tt >= tg[0]) & (tt <= tg[-1])
     u, tt, q_des = u[ok], tt[ok], desired.q[i0:i1 + 1][ok]
-    G = [_rows_at(tg, phi, tt)]
-    E = [q_des - _rows_at(tg, qg, tt)]
+    G = [interp_rows(tg, phi, tt)]
+    E = [q_des - interp_rows(tg, qg, tt)]
     D = [q_des]
     for _ in range(2):
         G.append(np.gradient(G[-1], u, axis=0))
