@@ -10,11 +10,13 @@ the duration error (%), the loads' error at peak (%), and whether every goal was
 velocity 10 %, acceleration 15 %, duration 1 %, loads at peak 10 %) and in which iteration.
 Predictions on simulated plants, not measurements.
 
-Each cell is refined twice in the same run: with the defaults (``refine/...``: the norm-optimal
-update through the planner's controller model, ``RefineSettings.path_update="norm_optimal"``,
-model inversion while the tempo is off) and with the earlier pointwise update
-(``refine_pointwise/...``: 0.7 x each waypoint's own error, pass-time errors while the tempo is
-off). Every line also says how far the desired joint accelerations exceed the plant's joint
+Each cell is refined in the same run with the defaults (``refine/...``: the norm-optimal
+update through the planner's controller model with the filter length fitted to the runs,
+``RefineSettings.operator_filter="identified"``, model inversion while the tempo is off), with
+the planner's assumed filter length instead (``refine_planner_filter/...``: the previous
+default) and with the earlier pointwise update (``refine_pointwise/...``: 0.7 x each
+waypoint's own error, pass-time errors while the tempo is off); ``--variants=refine,...``
+picks some. Every line also says how far the desired joint accelerations exceed the plant's joint
 acceleration limit (v_max / the plant's filter length; ground truth, for the benchmark's
 explanation only): ``desired_peak_acceleration_over_limit`` per joint over the whole trial and
 ``at_load_peaks`` (the largest within ±50 ms of each desired load peak), and next to it
@@ -30,6 +32,13 @@ low-passed as the study's desired data were at capture (AADL: 4th-order Butterwo
 8 Hz is an error no replay can avoid. Each trial also gets one ``floor/...`` line: the
 verification of a perfect replay (the mapped joints themselves, dense, on time), the lowest
 nMAE any robot could score on that desired.
+
+The last lines, ``summary/VARIANT``: cells meeting every goal, of all and of those whose desired
+stays within the plant's joint acceleration limits (``within_acceleration_limits``; beyond
+them no program can be on time, and ``beyond_limits_flagged`` counts those the refiner flagged
+with a slow-down recommendation). Outcomes of single cells move with small changes (a loads'
+error at peak near its 10 % goal); judge on many plants: e.g. seeds 1-24 and 25-48
+(``$(seq -s, 1 24)``), about 2 min each.
 """
 
 from __future__ import annotations
@@ -99,6 +108,10 @@ def main() -> None:
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     raw = "--raw" in sys.argv[1:]
     seeds = [int(s) for s in (args[0] if args else "1,2,3").split(",")]
+    wanted = next((a.split("=", 1)[1].split(",") for a in sys.argv[1:]
+                   if a.startswith("--variants=")),
+                  ["refine", "refine_planner_filter", "refine_pointwise"])
+    tally: dict[str, list[dict]] = {}
     for name, (path, seconds, overground) in bench_mapping.TRIALS.items():
         traj = bench_mapping.load(_path(path), seconds, overground)
         traj = traj.replace(activity=parse_activity(ACTIVITY[name]).value)
@@ -125,8 +138,12 @@ def main() -> None:
         for tp in peaks:
             near |= np.abs(r.times - tp) <= 0.05
         variants = {"refine": RefineSettings(iterations=3),
+                    "refine_planner_filter": RefineSettings(iterations=3,
+                                                            operator_filter="planner"),
                     "refine_pointwise": RefineSettings(iterations=3, path_update="pointwise",
-                                                       untimed_path="pass")}
+                                                       untimed_path="pass",
+                                                       operator_filter="planner")}
+        variants = {k: v for k, v in variants.items() if k in wanted}
         for seed, (label, settings) in ((s, v) for s in seeds for v in variants.items()):
             plant = random_plant(seed).controller_settings()
             limit = m20ia().limits.velocity / plant.accel_time_s   # the plant's (ground truth)
@@ -142,6 +159,12 @@ def main() -> None:
             met = [it.index for it in its if goals_met(it.metrics)]
             best = best_iteration(its)
             cap = its[-1].metrics["capability"]     # estimated from the runs (capability.py)
+            # the desired's largest joint acceleration over the plant's limit (ground truth)
+            over = float(np.max(np.abs(qdd).max(axis=0) / limit))
+            tally.setdefault(label, []).append(
+                {"met": bool(met), "within_limits": over <= 1.0,
+                 "flagged": cap["slow_down"] is not None})
+            fitted = its[-1].metrics.get("operator_filter_ms")
             emit(f"{label}/{name}/plant{seed}", len(traj), seconds_,
                  prefilter_hz=None if raw else 6.0,
                  plant=random_plant(seed).as_dict(),
@@ -156,6 +179,9 @@ def main() -> None:
                      "limit_over_truth": [round(j["limit_rad_s2"] / float(lim), 3)
                                           for j, lim in zip(cap["joints"], limit,
                                                             strict=True)]},
+                 within_acceleration_limits=over <= 1.0,
+                 operator_filter_over_truth=None if fitted is None
+                 else round(fitted / 1e3 / plant.accel_time_s, 3),
                  goals_met_at_iteration=met[0] if met else None,
                  kinematic_goals_met_at_iteration=next(
                      (it.index for it in its if it.metrics["kinematic_goals_met"]
@@ -171,6 +197,15 @@ def main() -> None:
                              for it in its])
             if label == "refine" and cap["slow_down"] is not None:
                 _slowed(name, traj, r, length, cap["slow_down"], execute, seed, raw)
+    for label, cells in tally.items():     # one summary line per variant
+        within = [c for c in cells if c["within_limits"]]
+        beyond = [c for c in cells if not c["within_limits"]]
+        emit(f"summary/{label}", len(cells), 0.0, seeds=seeds,
+             cells_meeting_every_goal=sum(c["met"] for c in cells), cells=len(cells),
+             within_limits_meeting_every_goal=sum(c["met"] for c in within),
+             within_limits=len(within),
+             beyond_limits_flagged=sum(c["flagged"] for c in beyond),
+             beyond_limits=len(beyond))
 
 
 if __name__ == "__main__":

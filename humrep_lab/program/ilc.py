@@ -88,6 +88,42 @@ def schedule_at(centres: ArrayLike, tau: float, gap: float = 0.0) -> tuple[Array
     return a, b[1:]
 
 
+FILTER_GRID_S = np.arange(0.032, 0.2561, 0.004)
+"""Filter lengths (s) :func:`fit_filter_length` tries: 4-32 ITP periods in half periods,
+twice as wide as the plausible 64-128 ms at ACC100."""
+
+
+def fit_filter_length(t: ArrayLike, q: ArrayLike, waypoints: ArrayLike, pass_times: ArrayLike,
+                      gap: float, weights: ArrayLike,
+                      grid: ArrayLike = FILTER_GRID_S) -> tuple[float, float]:
+    """(τ s, residual): the moving-average length whose motion — the waypoint basis with its
+    hats at the run's measured ``pass_times`` (K,) and the ``gap`` (s) the run showed between
+    segments, :func:`schedule_at` — best explains the run ``q`` (M, 6) at uniform times ``t``
+    (M,) from the programmed ``waypoints`` (K, 6): RMS of the ``weights``-scaled joints over the
+    ``grid``, then the vertex of the parabola through the best three. The operator's filter
+    length identified from a run, not read from the controller (``refine.py``'s
+    ``operator_filter``)."""
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    w = np.asarray(waypoints, dtype=float)
+    scale = np.asarray(weights, dtype=float)
+    taus = np.asarray(grid, dtype=float)
+    if len(taus) < 3 or np.any(np.diff(taus) <= 0) or taus[0] <= 0:
+        raise HumrepError("fit_filter_length: expected an increasing grid of >= 3 lengths > 0 s")
+    res = np.empty(len(taus))
+    for i, tau in enumerate(taus):
+        a, b = schedule_at(pass_times, float(tau), gap)
+        e = (q - waypoint_basis(t, a, b, float(tau)) @ w) * scale
+        res[i] = float(np.sqrt(np.mean(e * e)))
+    k = int(np.argmin(res))
+    if not 0 < k < len(taus) - 1:
+        return float(taus[k]), float(res[k])
+    y0, y1, y2 = res[k - 1:k + 2]
+    curvature = y0 - 2 * y1 + y2
+    shift = float(np.clip(0.5 * (y0 - y2) / curvature, -1.0, 1.0)) if curvature > 0 else 0.0
+    return float(taus[k] + shift * (taus[k + 1] - taus[k])), float(res[k])
+
+
 def learning_matrix(blocks: Sequence[tuple[Array, Array]], free: NDArray[np.bool_],
                     lam: float = 0.0, mu: float = 0.0) -> Array:
     """The learning map ``L`` (K, R) of :func:`norm_optimal_step` for ``blocks`` of
@@ -128,5 +164,5 @@ def norm_optimal_step(blocks: Sequence[tuple[Array, Array, Array]], free: NDArra
     return L @ E
 
 
-__all__ = ["learning_matrix", "norm_optimal_step", "schedule_at", "schedule_of_run",
-           "waypoint_basis"]
+__all__ = ["FILTER_GRID_S", "fit_filter_length", "learning_matrix", "norm_optimal_step",
+           "schedule_at", "schedule_of_run", "waypoint_basis"]

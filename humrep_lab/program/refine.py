@@ -144,6 +144,13 @@ class RefineSettings:
     """Width σ (s) of that bump around each desired load peak."""
     ilc_max_step_rad: float = float(np.radians(5.0))
     """Largest norm-optimal waypoint change per iteration and joint (rad)."""
+    operator_filter: str = "identified"
+    """The filter length of the learning operator: ``"identified"`` — fitted to each run
+    (``ilc.fit_filter_length``, the median over the runs so far); ``"planner"`` — the planner
+    model's assumption (``ControllerSettings.accel_time_s``, 96 ms). Measured on the four real
+    trials x plants 1-24 and 25-48, "identified" met every goal on 39/54 and 53/62 of the cells
+    whose desired stays within the plant's acceleration limit, "planner" on 39/54 and 47/62;
+    the oracle (each plant's true constant) on 42/54 and 53/62."""
     spacing_floor: bool = True
     """The line time bounds a segment's *spacing* (programmed time + the time the controller
     adds to every segment, learned from the run): the programmed floor is the spacing floor
@@ -174,6 +181,9 @@ class RefineSettings:
             raise HumrepError("ilc_gain and inverse_gain in (0, 1.5], ilc_lambda, ilc_mu, "
                               "ilc_peak_weight, ilc_order_weights (3) >= 0, ilc_peak_width_s "
                               "and ilc_max_step_rad > 0 expected")
+        if self.operator_filter not in ("identified", "planner"):
+            raise HumrepError(f"operator_filter: expected 'identified' or 'planner', got "
+                              f"{self.operator_filter!r}")
         if self.ilc_lowpass_hz is not None and not self.ilc_lowpass_hz > 0:
             raise HumrepError(f"ilc_lowpass_hz: expected > 0 Hz or None, got "
                               f"{self.ilc_lowpass_hz}")
@@ -380,6 +390,8 @@ class RefineState:
     spacing_floor_s: float | None = None
     """The smallest spacing (programmed time + the time the controller adds) it follows, s:
     the learned floor, else the initial ``min_segment_s`` (the planner's line time)."""
+    filter_lengths_s: list[float] = field(default_factory=list)
+    """The learning operator's filter length fitted to each run so far (s)."""
     peak_times_s: tuple[float, ...] = ()
     """Recorded times (s, the desired's clock) of the desired loads' peaks (from the
     verification of the first run), where the norm-optimal update weighs the error more."""
@@ -441,11 +453,13 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
         dq[~m.reliable] = 0.0
     if timed and s.path_update == "norm_optimal" and m.run_t is not None:
         kind = "norm_optimal"
-        step = norm_optimal_path(desired, mp, m, s, peak_times_s=state.peak_times_s)
+        step = norm_optimal_path(desired, mp, m, s, planner=operator_settings(state, s),
+                                 peak_times_s=state.peak_times_s)
     elif not timed and s.untimed_path == "planner" and (s.inverse_always or not state.history):
         kind = "planner_inverse"
         step = norm_optimal_path(desired, mp, None,
                                  dataclasses.replace(s, ilc_gain=s.inverse_gain),
+                                 planner=operator_settings(state, s),
                                  peak_times_s=state.peak_times_s)
     else:
         kind = "pointwise_time" if timed else "pointwise_pass"
@@ -466,6 +480,44 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     return time_program(desired.times, desired.q, T_R_H, idx, desired.T_EE_H,
                         desired.humerus_length, mp.name, mp.subsample, ps, model,
                         requested=requested, q_points=q_new[keep_pos])
+
+
+def fit_operator_filter(mp: MotionProgram, m: Measurement,
+                        model: RobotModel | None = None) -> float:
+    """The moving-average length (s) that best explains run ``m`` of ``mp``
+    (:func:`~humrep_lab.program.ilc.fit_filter_length` on the run's ITP grid, the hats at the
+    measured pass times, the measured gap)."""
+    from humrep_lab.program.ilc import fit_filter_length
+
+    if m.run_t is None or m.run_q is None:
+        raise HumrepError("fit_operator_filter: the measurement holds no run")
+    model = model or m20ia()
+    tg = np.arange(m.run_t[0], m.run_t[-1] + 1e-9, mp.settings.itp_s)
+    qg = np.stack([np.interp(tg, m.run_t, m.run_q[:, j]) for j in range(6)], axis=1)
+    tau, _ = fit_filter_length(tg, qg, mp.q, m.p, max(m.typical_excess_s, 0.0),
+                               _weights(model))
+    return tau
+
+
+def observe_run(state: RefineState, mp: MotionProgram, m: Measurement,
+                settings: RefineSettings, model: RobotModel | None = None) -> dict:
+    """Learn what the run ``m`` of ``mp`` shows about the controller (the operator's filter
+    length, when ``operator_filter`` is "identified") into ``state``; returns the metrics to
+    record (``operator_filter_ms``: the length the next update uses)."""
+    if settings.operator_filter != "identified":
+        return {}
+    state.filter_lengths_s.append(fit_operator_filter(mp, m, model))
+    return {"operator_filter_ms": round(float(np.median(state.filter_lengths_s)) * 1e3, 2)}
+
+
+def operator_settings(state: RefineState, settings: RefineSettings):
+    """The controller-model settings the learning operator is built with: the planner's, with
+    the filter length identified from the runs so far when ``operator_filter`` asks for it."""
+    from instruments.fanuc.controller_model import ControllerSettings
+
+    if settings.operator_filter == "identified" and state.filter_lengths_s:
+        return ControllerSettings(accel_time_s=float(np.median(state.filter_lengths_s)))
+    return ControllerSettings()
 
 
 def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None,
@@ -691,6 +743,7 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
         m = measure(desired, mp, run_t, run_q, s, model)
         metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, verify_settings)
         metrics["learned_min_segment_ms"] = round(state.min_segment_s * 1e3, 2)
+        metrics.update(observe_run(state, mp, m, s, model))
         if not state.peak_times_s:
             state.peak_times_s = tuple(v["peak_time_s"] for v in metrics["loads"].values())
         # verification maps desired time t to run time offset + t; mp.times[0] is 0 on the
@@ -737,6 +790,7 @@ def best_iteration(iterations: list[Iteration]) -> Iteration:
 
 
 __all__ = ["DURATION_GOAL_PERCENT", "LOAD_GOAL_PERCENT", "Desired", "Iteration", "Measurement",
-           "RefineSettings", "RefineState", "best_iteration", "goals_met", "measure",
+           "RefineSettings", "RefineState", "best_iteration", "fit_operator_filter",
+           "goals_met", "measure", "observe_run", "operator_settings",
            "program_from_tp", "refine",
            "refine_step", "run_metrics", "score"]

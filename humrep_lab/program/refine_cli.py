@@ -107,6 +107,7 @@ def run_refine(args: argparse.Namespace) -> int:
         goal_score,
         goals_met,
         measure,
+        observe_run,
         refine,
         refine_step,
         run_metrics,
@@ -157,10 +158,11 @@ def run_refine(args: argparse.Namespace) -> int:
             desired_peak(desired.times, desired.q, mp.indices),
             [peak_acceleration(run_t, run_q, CapabilitySettings().sustain)],
             m20ia().limits.velocity).as_dict()
-        _write_iteration(out, 0, mp, run_t, run_q, metrics)
-        rows.append({"iteration": 0, **metrics})
         state = RefineState(mp.settings.min_segment, peak_times_s=tuple(
             v["peak_time_s"] for v in metrics["loads"].values()))
+        metrics.update(observe_run(state, mp, m, settings))
+        _write_iteration(out, 0, mp, run_t, run_q, metrics)
+        rows.append({"iteration": 0, **metrics})
         nxt = refine_step(desired, mp, m, state, settings)
         _write_iteration(out, 1, nxt)
         best_index, ok = 0, goals_met(metrics)

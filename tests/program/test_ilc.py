@@ -10,7 +10,10 @@ import itertools
 import numpy as np
 import pytest
 
+from humrep_lab.errors import HumrepError
 from humrep_lab.program.ilc import (
+    FILTER_GRID_S,
+    fit_filter_length,
     learning_matrix,
     norm_optimal_step,
     schedule_at,
@@ -120,3 +123,54 @@ def test_norm_optimal_update_converges_on_a_linear_filter_plant_at_the_theorys_r
     assert errors[-1] == pytest.approx(predicted, rel=1e-3, abs=1e-7)
     assert errors[-1] < 0.5 * errors[0]
     assert all(x1 < x0 for x0, x1 in itertools.pairwise(errors))
+
+
+# -- the operator's filter length, fitted to a run (fit_filter_length) -----------------------
+def _basis_run(tau: float, gap: float = 0.006):
+    """A run that *is* the waypoint basis with filter ``tau``: hats at uneven centres."""
+    rng = np.random.default_rng(11)
+    centres = np.cumsum(np.r_[0.0, rng.uniform(0.03, 0.07, 40)])
+    w = np.cumsum(rng.normal(0.0, 0.05, (len(centres), 6)), axis=0)
+    t = np.arange(centres[0] - 0.2, centres[-1] + 0.3, 0.008)
+    a, b = schedule_at(centres, tau, gap)
+    return t, waypoint_basis(t, a, b, tau) @ w, w, centres
+
+
+@pytest.mark.parametrize("tau", [0.0702, 0.0961, 0.1187])
+def test_fit_filter_length_recovers_the_filter_of_a_basis_run(tau):
+    t, q, w, centres = _basis_run(tau)
+    est, res = fit_filter_length(t, q, w, centres, 0.006, np.ones(6))
+    # the residual is V-shaped in tau (0 at the truth, linear in |Δτ| near it); the vertex of
+    # the parabola through the grid's best three points is then within a quarter grid step
+    # (h = 4 ms) of the V's apex: d - h d / (2 (h - |d|)) <= h / 4 for |d| <= h / 2
+    h = float(FILTER_GRID_S[1] - FILTER_GRID_S[0])
+    assert abs(est - tau) <= h / 4
+    assert res < 1e-3 * np.abs(q - q.mean(axis=0)).max()     # the grid's best is near exact
+
+
+def test_fit_filter_length_orders_simulated_plants_by_their_filter():
+    """On the controller model (corner cutting, ITP sampling, the measured pass times) the fit
+    is a little short of each plant's constant, and it ranks plants by their filter."""
+    from humrep_lab.program.refine import Desired, measure
+    from humrep_lab.robot.model import m20ia
+
+    dense = build_program(*mapped(500), T_EE_H, 0.3, "ILC_TEST")
+    desired = Desired(*mapped(500), T_EE_H, 0.3)
+    fitted = []
+    for tau in (0.064, 0.096, 0.128):
+        run = simulate(to_tp(dense)[0], settings=ControllerSettings(accel_time_s=tau))
+        m = measure(desired, dense, run.times, run.q)
+        tg = np.arange(run.times[0], run.times[-1] + 1e-9, 0.008)
+        qg = np.stack([np.interp(tg, run.times, run.q[:, j]) for j in range(6)], axis=1)
+        est, _ = fit_filter_length(tg, qg, dense.q, m.p, max(m.typical_excess_s, 0.0),
+                                   1.0 / m20ia().limits.velocity)
+        fitted.append(est)
+        # measured on the plants of bench_refine: 0.83-0.93 of the true constant
+        assert 0.7 * tau <= est <= 1.05 * tau
+    assert fitted[0] < fitted[1] < fitted[2]
+
+
+def test_fit_filter_length_refuses_a_bad_grid():
+    t, q, w, centres = _basis_run(0.096)
+    with pytest.raises(HumrepError, match="grid"):
+        fit_filter_length(t, q, w, centres, 0.0, np.ones(6), grid=[0.1, 0.05, 0.2])

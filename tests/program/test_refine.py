@@ -218,9 +218,12 @@ def test_norm_optimal_update_beats_the_pointwise_one_on_a_real_trial(realdata):
     loads_old, loads_new, met_old, met_new = [], [], 0, 0
     for seed in (1, 2, 3):
         execute = _on(random_plant(seed).controller_settings())
+        # both with the planner's filter length: the comparison is of the path updates (the
+        # fitted filter, the default, is bench_refine's comparison over many plants)
         old = best_iteration(refine(traj, r.T_R_MC, desired, mp, execute, RefineSettings(
-            path_update="pointwise", untimed_path="pass"))).metrics
-        new = best_iteration(refine(traj, r.T_R_MC, desired, mp, execute)).metrics
+            path_update="pointwise", untimed_path="pass", operator_filter="planner"))).metrics
+        new = best_iteration(refine(traj, r.T_R_MC, desired, mp, execute, RefineSettings(
+            operator_filter="planner"))).metrics
         (acc_old, load_old), (acc_new, load_new) = worst(old), worst(new)
         # acceleration: lower on every plant (measured 3.9-5.0 points lower)
         assert acc_new < acc_old, (seed, worst(old), worst(new))
@@ -309,3 +312,29 @@ def test_a_correction_never_takes_a_waypoint_past_a_joint_limit(setup):
     assert margin.min() >= LIMIT_MARGIN_RAD - 1e-12
     # it did move: the waypoints nearest the limit sit on the margin
     assert margin[:, 4].min() == pytest.approx(LIMIT_MARGIN_RAD, abs=1e-9)
+
+
+def test_the_operator_filter_is_fitted_to_the_runs_not_read_from_the_plant(setup):
+    """``operator_filter="identified"``: every iteration records the filter length the next
+    update uses, fitted to the runs so far; the plant (80 ms) is not the planner (96 ms), and
+    the fit lands nearer the plant's than the planner's assumption is (measured: 84 and 81 ms
+    here, 0.83-0.93 of the true constant on the bench's plants); ``"planner"`` keeps the
+    planner's and records nothing."""
+    from humrep_lab.errors import HumrepError
+    from humrep_lab.program.refine import RefineSettings, RefineState, operator_settings
+
+    trial, desired, mp = setup
+    its = refine(trial, np.eye(4), desired, mp, _on(PLANT.controller_settings()),
+                 RefineSettings(iterations=2))
+    fitted = [it.metrics["operator_filter_ms"] / 1e3 for it in its]
+    planner_error = abs(0.096 - PLANT.accel_time_s)
+    assert all(abs(f - PLANT.accel_time_s) < 0.5 * planner_error for f in fitted), fitted
+    state = RefineState(0.024, filter_lengths_s=[0.070, 0.075, 0.090])
+    assert operator_settings(state, RefineSettings()).accel_time_s == pytest.approx(0.075)
+    planner = RefineSettings(operator_filter="planner")
+    assert operator_settings(state, planner).accel_time_s == pytest.approx(0.096)
+    its = refine(trial, np.eye(4), desired, mp, _on(PLANT.controller_settings()),
+                 RefineSettings(iterations=1, operator_filter="planner"))
+    assert all("operator_filter_ms" not in it.metrics for it in its)
+    with pytest.raises(HumrepError, match="operator_filter"):
+        RefineSettings(operator_filter="plant")
