@@ -102,7 +102,8 @@ def fit_filter_length(t: ArrayLike, q: ArrayLike, waypoints: ArrayLike, pass_tim
     (M,) from the programmed ``waypoints`` (K, 6): RMS of the ``weights``-scaled joints over the
     ``grid``, then the vertex of the parabola through the best three. The operator's filter
     length identified from a run, not read from the controller (``refine.py``'s
-    ``operator_filter``)."""
+    ``operator_filter``; raw crossing times jitter by a few ms on short segments and pull the
+    fit short: ``refine.schedule_centres`` smooths them first)."""
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
     w = np.asarray(waypoints, dtype=float)

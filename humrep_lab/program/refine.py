@@ -146,11 +146,11 @@ class RefineSettings:
     """Largest norm-optimal waypoint change per iteration and joint (rad)."""
     operator_filter: str = "identified"
     """The filter length of the learning operator: ``"identified"`` — fitted to each run
-    (``ilc.fit_filter_length``, the median over the runs so far); ``"planner"`` — the planner
+    (:func:`fit_operator_filter`, the median over the runs so far); ``"planner"`` — the planner
     model's assumption (``ControllerSettings.accel_time_s``, 96 ms). Measured on the four real
-    trials x plants 1-24 and 25-48, "identified" met every goal on 39/54 and 53/62 of the cells
-    whose desired stays within the plant's acceleration limit, "planner" on 39/54 and 47/62;
-    the oracle (each plant's true constant) on 42/54 and 53/62."""
+    trials x plants 1-24 and 25-48 (bench_refine), the cells whose desired stays within the
+    plant's acceleration limits meeting every goal: "identified" 45/54 and 52/62, "planner"
+    39/54 and 47/62, each plant's true constant (an oracle) 42/54 and 53/62."""
     spacing_floor: bool = True
     """The line time bounds a segment's *spacing* (programmed time + the time the controller
     adds to every segment, learned from the run): the programmed floor is the spacing floor
@@ -482,11 +482,29 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
                         requested=requested, q_points=q_new[keep_pos])
 
 
+def schedule_centres(mp: MotionProgram, m: Measurement) -> Array:
+    """Smooth pass times (K,) s of run ``m``: the run's timing model (each segment's programmed
+    time plus the time the controller adds, at least the floor it showed) aligned on the
+    measured pass times by their median, plus the measured deviation from it smoothed over
+    the waypoints (median of 7, mean of 5: it follows stretches and drops the crossing times'
+    jitter, ±3 ms on short corner-cut segments). Used as the hats' centres when the filter
+    length is fitted: with the raw pass times the fit came out 0.79-0.91 of the plants' true
+    constants, with these 0.95-1.04 (run 0 of the four real trials x plants 1-6)."""
+    from scipy.ndimage import median_filter, uniform_filter1d
+
+    floor = m.floor_s if np.isfinite(m.floor_s) else 0.0
+    spacing = np.maximum(mp.durations_s + max(m.typical_excess_s, 0.0), floor)
+    c = np.concatenate([[0.0], np.cumsum(spacing)])
+    c = c + float(np.median(m.p[m.reliable] - c[m.reliable]))
+    deviation = median_filter(m.p - c, size=7, mode="nearest")
+    return c + uniform_filter1d(deviation, 5, mode="nearest")
+
+
 def fit_operator_filter(mp: MotionProgram, m: Measurement,
                         model: RobotModel | None = None) -> float:
     """The moving-average length (s) that best explains run ``m`` of ``mp``
-    (:func:`~humrep_lab.program.ilc.fit_filter_length` on the run's ITP grid, the hats at the
-    measured pass times, the measured gap)."""
+    (:func:`~humrep_lab.program.ilc.fit_filter_length` on the run's ITP grid, the hats at
+    :func:`schedule_centres`, the measured gap)."""
     from humrep_lab.program.ilc import fit_filter_length
 
     if m.run_t is None or m.run_q is None:
@@ -494,8 +512,8 @@ def fit_operator_filter(mp: MotionProgram, m: Measurement,
     model = model or m20ia()
     tg = np.arange(m.run_t[0], m.run_t[-1] + 1e-9, mp.settings.itp_s)
     qg = np.stack([np.interp(tg, m.run_t, m.run_q[:, j]) for j in range(6)], axis=1)
-    tau, _ = fit_filter_length(tg, qg, mp.q, m.p, max(m.typical_excess_s, 0.0),
-                               _weights(model))
+    tau, _ = fit_filter_length(tg, qg, mp.q, schedule_centres(mp, m),
+                               max(m.typical_excess_s, 0.0), _weights(model))
     return tau
 
 
@@ -789,8 +807,24 @@ def best_iteration(iterations: list[Iteration]) -> Iteration:
     return min(iterations, key=key)
 
 
-__all__ = ["DURATION_GOAL_PERCENT", "LOAD_GOAL_PERCENT", "Desired", "Iteration", "Measurement",
-           "RefineSettings", "RefineState", "best_iteration", "fit_operator_filter",
-           "goals_met", "measure", "observe_run", "operator_settings",
-           "program_from_tp", "refine",
-           "refine_step", "run_metrics", "score"]
+__all__ = [
+    "DURATION_GOAL_PERCENT",
+    "LOAD_GOAL_PERCENT",
+    "Desired",
+    "Iteration",
+    "Measurement",
+    "RefineSettings",
+    "RefineState",
+    "best_iteration",
+    "fit_operator_filter",
+    "goals_met",
+    "measure",
+    "observe_run",
+    "operator_settings",
+    "program_from_tp",
+    "refine",
+    "refine_step",
+    "run_metrics",
+    "schedule_centres",
+    "score",
+]

@@ -148,26 +148,24 @@ def test_fit_filter_length_recovers_the_filter_of_a_basis_run(tau):
     assert res < 1e-3 * np.abs(q - q.mean(axis=0)).max()     # the grid's best is near exact
 
 
-def test_fit_filter_length_orders_simulated_plants_by_their_filter():
-    """On the controller model (corner cutting, ITP sampling, the measured pass times) the fit
-    is a little short of each plant's constant, and it ranks plants by their filter."""
-    from humrep_lab.program.refine import Desired, measure
-    from humrep_lab.robot.model import m20ia
+def test_the_fitted_filter_ranks_simulated_plants_and_lands_near_their_constant():
+    """On the controller model (corner cutting, ITP sampling, measured pass times smoothed by
+    ``refine.schedule_centres``) the fit ranks plants by their filter and lands within 15 % of
+    each constant (measured 0.97-0.98 at CNT overlap 1.0 and 1.06-1.09 at 0.85 here, 0.95-1.04
+    on bench_refine's plants); the raw crossing times pulled it 8-20 % short."""
+    from humrep_lab.program.refine import Desired, fit_operator_filter, measure
 
     dense = build_program(*mapped(500), T_EE_H, 0.3, "ILC_TEST")
     desired = Desired(*mapped(500), T_EE_H, 0.3)
-    fitted = []
-    for tau in (0.064, 0.096, 0.128):
-        run = simulate(to_tp(dense)[0], settings=ControllerSettings(accel_time_s=tau))
-        m = measure(desired, dense, run.times, run.q)
-        tg = np.arange(run.times[0], run.times[-1] + 1e-9, 0.008)
-        qg = np.stack([np.interp(tg, run.times, run.q[:, j]) for j in range(6)], axis=1)
-        est, _ = fit_filter_length(tg, qg, dense.q, m.p, max(m.typical_excess_s, 0.0),
-                                   1.0 / m20ia().limits.velocity)
-        fitted.append(est)
-        # measured on the plants of bench_refine: 0.83-0.93 of the true constant
-        assert 0.7 * tau <= est <= 1.05 * tau
-    assert fitted[0] < fitted[1] < fitted[2]
+    for scale in (1.0, 0.85):
+        fitted = []
+        for tau in (0.064, 0.096, 0.128):
+            run = simulate(to_tp(dense)[0], settings=ControllerSettings(
+                accel_time_s=tau, cnt_overlap_scale=scale))
+            est = fit_operator_filter(dense, measure(desired, dense, run.times, run.q))
+            fitted.append(est)
+            assert 0.85 * tau <= est <= 1.15 * tau, (scale, tau, est)
+        assert fitted[0] < fitted[1] < fitted[2]
 
 
 def test_fit_filter_length_refuses_a_bad_grid():

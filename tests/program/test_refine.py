@@ -317,9 +317,9 @@ def test_a_correction_never_takes_a_waypoint_past_a_joint_limit(setup):
 def test_the_operator_filter_is_fitted_to_the_runs_not_read_from_the_plant(setup):
     """``operator_filter="identified"``: every iteration records the filter length the next
     update uses, fitted to the runs so far; the plant (80 ms) is not the planner (96 ms), and
-    the fit lands nearer the plant's than the planner's assumption is (measured: 84 and 81 ms
-    here, 0.83-0.93 of the true constant on the bench's plants); ``"planner"`` keeps the
-    planner's and records nothing."""
+    the fit lands nearer the plant's than the planner's assumption is (measured 0.95-1.04 of
+    the true constant on run 0 of the bench's plants); ``"planner"`` keeps the planner's and
+    records nothing."""
     from humrep_lab.errors import HumrepError
     from humrep_lab.program.refine import RefineSettings, RefineState, operator_settings
 
