@@ -16,7 +16,12 @@ update through the planner's controller model with the filter length fitted to t
 the planner's assumed filter length instead (``refine_planner_filter/...``: the previous
 default) and with the earlier pointwise update (``refine_pointwise/...``: 0.7 x each
 waypoint's own error, pass-time errors while the tempo is off); ``--variants=refine,...``
-picks some. Every line also says how far the desired joint accelerations exceed the plant's joint
+picks some; ``refine_virtual`` (not run by default) precedes every refined run by
+``--virtual=V`` (default 6) refinements on the controller model identified from the runs so far
+(``program/identify.py``, ``RefineSettings.virtual_iterations``), ``refine_virtual_d`` also
+replays the model's residual on the best run as a disturbance. ``--lag-ms=L`` passes the
+plant's joints through a first-order servo lag of L ms (a structure the planner's model does
+not have). Every line also says how far the desired joint accelerations exceed the plant's joint
 acceleration limit (v_max / the plant's filter length; ground truth, for the benchmark's
 explanation only): ``desired_peak_acceleration_over_limit`` per joint over the whole trial and
 ``at_load_peaks`` (the largest within ±50 ms of each desired load peak), and next to it
@@ -68,6 +73,9 @@ from humrep_lab.verify.verify_kinetics import verification_loads
 from instruments.fanuc.controller_model import simulate
 from instruments.fanuc.plant import random_plant
 
+VIRTUAL = 6
+"""Virtual iterations of the ``refine_virtual`` variants (``--virtual=V`` overrides)."""
+
 ACTIVITY = {"cmu_14_14_jumpingjacks": "JJ", "cmu_09_06_run": "JO", "hdm05_jog_c3d": "JO",
             "pyomeca_boxlift": "JL"}
 
@@ -77,6 +85,34 @@ def _path(p: Path) -> Path:
     if p.exists():
         return p
     return Path("/work/shared/realdata") / p.relative_to(bench_mapping.REALDATA)
+
+
+def plant_execute(plant, lag_s: float = 0.0):
+    """``execute`` for ``refine``: the program run on the plant's controller model; with
+    ``lag_s`` > 0 the joints then pass a first-order servo lag of that time constant (the
+    run extended by 6 time constants at rest so that the lagged motion settles) — a structure
+    the planner's model does not have (benchmark only)."""
+    from scipy.signal import lfilter
+
+    def execute(p):
+        run = simulate(to_tp(p)[0], settings=plant)
+        if lag_s <= 0:
+            return run.times, run.q
+        dt = plant.itp_s
+        n = int(np.ceil(6 * lag_s / dt))
+        t = np.concatenate([run.times, run.times[-1] + dt * np.arange(1, n + 1)])
+        q = np.concatenate([run.q, np.repeat(run.q[-1:], n, axis=0)])
+        a = 1.0 - np.exp(-dt / lag_s)
+        y, _ = lfilter([a], [1.0, a - 1.0], q - q[0], axis=0, zi=np.zeros((1, 6)))
+        return t, y + q[0]
+
+    return execute
+
+
+def _option(flag: str, default: str) -> str:
+    """The value of ``--flag=VALUE`` on the command line, else ``default``."""
+    return next((a.split("=", 1)[1] for a in sys.argv[1:] if a.startswith(flag + "=")),
+                default)
 
 
 def _slowed(name, traj, r, length, F, execute, seed, raw) -> None:
@@ -111,6 +147,8 @@ def main() -> None:
     wanted = next((a.split("=", 1)[1].split(",") for a in sys.argv[1:]
                    if a.startswith("--variants=")),
                   ["refine", "refine_planner_filter", "refine_pointwise"])
+    lag_s = float(_option("--lag-ms", "0")) / 1e3   # servo lag on the plant (benchmark only)
+    virtual = int(_option("--virtual", str(VIRTUAL)))
     tally: dict[str, list[dict]] = {}
     for name, (path, seconds, overground) in bench_mapping.TRIALS.items():
         traj = bench_mapping.load(_path(path), seconds, overground)
@@ -142,15 +180,16 @@ def main() -> None:
                                                             operator_filter="planner"),
                     "refine_pointwise": RefineSettings(iterations=3, path_update="pointwise",
                                                        untimed_path="pass",
-                                                       operator_filter="planner")}
+                                                       operator_filter="planner"),
+                    # virtual iterations on the model identified from the runs (identify.py)
+                    "refine_virtual": RefineSettings(iterations=3, virtual_iterations=virtual),
+                    "refine_virtual_d": RefineSettings(iterations=3, virtual_iterations=virtual,
+                                                       virtual_disturbance=True)}
         variants = {k: v for k, v in variants.items() if k in wanted}
         for seed, (label, settings) in ((s, v) for s in seeds for v in variants.items()):
             plant = random_plant(seed).controller_settings()
             limit = m20ia().limits.velocity / plant.accel_time_s   # the plant's (ground truth)
-
-            def execute(p, plant=plant):
-                run = simulate(to_tp(p)[0], settings=plant)
-                return run.times, run.q
+            execute = plant_execute(plant, lag_s)
 
             t0 = time.perf_counter()
             mp = build_program(r.times, r.q, r.T_EE_H, length, "BENCH")
@@ -166,7 +205,7 @@ def main() -> None:
                  "flagged": cap["slow_down"] is not None})
             fitted = its[-1].metrics.get("operator_filter_ms")
             emit(f"{label}/{name}/plant{seed}", len(traj), seconds_,
-                 prefilter_hz=None if raw else 6.0,
+                 prefilter_hz=None if raw else 6.0, servo_lag_ms=lag_s * 1e3,
                  plant=random_plant(seed).as_dict(),
                  desired_peak_acceleration_over_limit={
                      "all": [round(float(x), 3) for x in np.abs(qdd).max(axis=0) / limit],
@@ -189,6 +228,7 @@ def main() -> None:
                  best_iteration=best.index,
                  iterations=[{"points": it.metrics["points"],
                               "path_update": it.metrics.get("path_update"),
+                              "virtual": it.metrics.get("virtual"),
                               "duration_error_percent": it.metrics["duration_error_percent"],
                               "nmae_percent": it.metrics["nmae_percent"],
                               "loads_error_at_peak_percent": {

@@ -458,6 +458,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="iterate on a simulated controller (humrep sim plant)")
     r.add_argument("--iterations", type=int, default=3, metavar="N",
                    help="refinements at most with --plant (default 3)")
+    r.add_argument("--virtual-iterations", type=int, default=0, metavar="V",
+                   help="with --plant: before each refined run, identify the controller "
+                        "model's constants from the runs so far and refine V times on that "
+                        "model (default 0: off)")
     r.add_argument("--json", action="store_true", help="one JSON line")
     p.add_argument("--cell", metavar="CELL.toml", default=None,
                    help="program check: the robot cell for the clearance checks (default: "

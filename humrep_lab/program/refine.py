@@ -40,6 +40,10 @@ One step (:func:`refine_step`), all in joint space, URDF rad, seconds:
 program, and stops when every goal is met or after ``iterations`` refinements; a worse
 iteration (kinematic :func:`score`) is not built upon, and :func:`best_iteration` keeps the
 one with the lowest :func:`goal_score` (every goal, the loads' error at peak included).
+Optionally (``RefineSettings.virtual_iterations`` > 0) each robot run after the first is
+preceded by refinement on the controller model *identified* from the runs so far
+(``program/identify.py``): the program the identified model scores best is run instead of
+one step's.
 """
 
 from __future__ import annotations
@@ -163,10 +167,19 @@ class RefineSettings:
     learn_on_loads: bool = False
     """Which score decides whether an iteration is built upon: the kinematic ``score``
     (False) or the ``goal_score`` with the loads' error at peak (True)."""
+    virtual_iterations: int = 0
+    """Before each refined robot run: identify the controller model's constants from the runs
+    so far (``program/identify.py``) and refine up to this many times on that model (each
+    iteration a model prediction, no robot); the program the model scores best is run. 0: off
+    (each run's program comes from one :func:`refine_step` on the best run)."""
+    virtual_disturbance: bool = False
+    """Add the identified model's residual on the best run (run − model, on the model's clock)
+    to every virtual run: what the model does not explain, taken as repeatable."""
 
     def __post_init__(self) -> None:
-        if self.iterations < 0:
-            raise HumrepError(f"iterations: expected >= 0, got {self.iterations}")
+        if self.iterations < 0 or self.virtual_iterations < 0:
+            raise HumrepError(f"iterations and virtual_iterations: expected >= 0, got "
+                              f"{self.iterations}, {self.virtual_iterations}")
         if not (0 < self.timing_gain <= 1.5 and 0 <= self.path_gain <= 1.5):
             raise HumrepError("timing_gain in (0, 1.5] and path_gain in [0, 1.5] expected")
         if self.path_update not in ("norm_optimal", "pointwise") or \
@@ -756,6 +769,7 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
     mp = initial
     best: tuple[float, MotionProgram, Measurement] | None = None
     s = settings
+    virtual = ident = None       # the virtual iterations' summary and identification
     for k in range(settings.iterations + 1):
         run_t, run_q = execute(mp)
         m = measure(desired, mp, run_t, run_q, s, model)
@@ -776,6 +790,8 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
             d_peak, run_peaks, model.limits.velocity).as_dict()
         if k > 0:       # how this iteration's waypoints were learned from the previous runs
             metrics["path_update"] = state.history[-1]["path_update"]
+            if virtual is not None:
+                metrics["virtual"] = virtual
         it = Iteration(k, mp, run_t, run_q, metrics)
         out.append(it)
         if on_iteration is not None:
@@ -790,8 +806,56 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
                                     path_gain=0.5 * s.path_gain,
                                     ilc_gain=0.5 * s.ilc_gain,
                                     inverse_gain=0.5 * s.inverse_gain)
+        if s.virtual_iterations > 0:
+            mp, virtual, ident = _virtual_step(trial, T_R_MC, desired, out, best[1], s, model,
+                                               verify_settings, ident)
+            if virtual["chosen"] > 0:
+                state.history.append({"path_update": "virtual"})
+                continue
+        # one step on the best run (also when the model found nothing better than its program)
         mp = refine_step(desired, best[1], best[2], state, s, model)
     return out
+
+
+def _virtual_step(trial, T_R_MC: Array, desired: Desired, runs: list[Iteration],
+                  start: MotionProgram, s: RefineSettings, model: RobotModel, verify_settings,
+                  previous) -> tuple[MotionProgram, dict, object]:
+    """The next robot program from refinement on the model identified from ``runs`` (see
+    ``RefineSettings.virtual_iterations``), starting from ``start`` (the best run's program);
+    also what was identified and how the virtual iterations went (JSON-able), and the
+    identification (the next one starts from it)."""
+    from humrep_lab.program.identify import identify
+    from humrep_lab.program.motion_program import to_tp
+    from instruments.fanuc.controller_model import ControllerSettings, simulate
+
+    ident = identify(desired, [(it.program, it.run_t, it.run_q) for it in runs], model=model,
+                     start=None if previous is None else previous.settings)
+    fitted: ControllerSettings = ident.settings
+    disturbance = None
+    if s.virtual_disturbance:      # run − model on the model's clock, of the start's run
+        i = next(j for j, it in enumerate(runs) if it.program is start)
+        sim = simulate(to_tp(start)[0], settings=fitted, model=model)
+        q_run = np.stack([np.interp(sim.times + ident.clock_offsets_s[i], runs[i].run_t,
+                                    runs[i].run_q[:, j]) for j in range(6)], axis=1)
+        disturbance = (sim.times, q_run - sim.q)
+
+    def execute(p: MotionProgram) -> tuple[Array, Array]:
+        run = simulate(to_tp(p)[0], settings=fitted, model=model)
+        if disturbance is None:
+            return run.times, run.q
+        d = np.stack([np.interp(run.times, disturbance[0], disturbance[1][:, j])
+                      for j in range(6)], axis=1)
+        return run.times, run.q + d
+
+    inner = refine(trial, T_R_MC, desired, start, execute,
+                   dataclasses.replace(s, iterations=s.virtual_iterations,
+                                       virtual_iterations=0), model,
+                   verify_settings=verify_settings)
+    chosen = best_iteration(inner)
+    info = {"identified": ident.as_dict(), "iterations": len(inner) - 1,
+            "chosen": chosen.index, "model_goal_score": chosen.metrics["goal_score"],
+            "model_goals_met": goals_met(chosen.metrics)}
+    return chosen.program, info, ident
 
 
 def best_iteration(iterations: list[Iteration]) -> Iteration:

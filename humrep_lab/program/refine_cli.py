@@ -121,10 +121,14 @@ def run_refine(args: argparse.Namespace) -> int:
                                "plant.toml", field="--achieved/--plant")
     if args.iterations < 0:
         raise InputFormatError(f"{args.iterations}", field="--iterations", expected=">= 0")
+    if args.virtual_iterations < 0:
+        raise InputFormatError(f"{args.virtual_iterations}", field="--virtual-iterations",
+                               expected=">= 0")
     out = Path(args.out)
     trial, T_R_MC, desired, mp = load_inputs(Path(args.desired), Path(args.mapping),
                                              Path(args.program))
-    settings = RefineSettings(iterations=args.iterations)
+    settings = RefineSettings(iterations=args.iterations,
+                              virtual_iterations=args.virtual_iterations)
     from humrep_lab.verify.verification import settings_for_trial
 
     vsettings = settings_for_trial(Path(args.desired), trial)   # the trial's own trim
