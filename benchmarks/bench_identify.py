@@ -27,10 +27,6 @@ import bench_mapping
 import bench_refine
 from _common import emit
 
-from humrep_lab.mapping.sweep import map_toolframes
-from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
-from humrep_lab.motion.activities import parse_activity
-from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
 from humrep_lab.program.identify import identify
 from humrep_lab.program.motion_program import build_program
 from humrep_lab.program.refine import Desired, RefineSettings, refine
@@ -44,13 +40,9 @@ def main() -> None:
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     lag = float(bench_refine._option("--lag-ms", "0")) / 1e3
     seeds = [int(s) for s in (args[0] if args else ",".join(map(str, range(1, 13)))).split(",")]
-    for name, (path, seconds, overground) in bench_mapping.TRIALS.items():
-        traj = bench_mapping.load(bench_refine._path(path), seconds, overground)
-        traj = traj.replace(activity=parse_activity(bench_refine.ACTIVITY[name]).value)
-        traj = smooth_gaussian(smooth_butterworth(traj, 6.0, 4))
+    for name in bench_mapping.TRIALS:
+        traj, r = bench_refine.prepare(name)
         length = traj.humerus_length_or_default
-        vt = virtual_toolframes(Fixture(humerus_length=length))
-        r = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels).chosen
         desired = Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
         for seed in seeds:
             plant = random_plant(seed)

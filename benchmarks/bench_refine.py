@@ -115,6 +115,20 @@ def _option(flag: str, default: str) -> str:
                 default)
 
 
+def prepare(name: str, raw: bool = False):
+    """(trial, chosen mapping) of one of ``bench_mapping.TRIALS``: low-passed at 6 Hz as the
+    study's desired data were at capture (unless ``raw``), Gaussian-smoothed 15/10/7 as the
+    study prepared it, mapped with the best of the 36 virtual tool frames."""
+    path, seconds, overground = bench_mapping.TRIALS[name]
+    traj = bench_mapping.load(_path(path), seconds, overground)
+    traj = traj.replace(activity=parse_activity(ACTIVITY[name]).value)
+    if not raw:
+        traj = smooth_butterworth(traj, 6.0, 4)
+    traj = smooth_gaussian(traj)
+    vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default))
+    return traj, map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels).chosen
+
+
 def _slowed(name, traj, r, length, F, execute, seed, raw) -> None:
     """The trial slowed by the recommended F (time x F, as ``motion convert --slow-down``
     does; the mapping is the same poses on the slower clock), refined at most 3 times."""
@@ -150,16 +164,9 @@ def main() -> None:
     lag_s = float(_option("--lag-ms", "0")) / 1e3   # servo lag on the plant (benchmark only)
     virtual = int(_option("--virtual", str(VIRTUAL)))
     tally: dict[str, list[dict]] = {}
-    for name, (path, seconds, overground) in bench_mapping.TRIALS.items():
-        traj = bench_mapping.load(_path(path), seconds, overground)
-        traj = traj.replace(activity=parse_activity(ACTIVITY[name]).value)
-        if not raw:       # as the study's desired data were filtered at capture (6 Hz)
-            traj = smooth_butterworth(traj, 6.0, 4)
-        # the study's preparation: Gaussian smoothing 15/10/7 before mapping
-        traj = smooth_gaussian(traj)
+    for name in bench_mapping.TRIALS:
+        traj, r = prepare(name, raw)
         length = traj.humerus_length_or_default
-        vt = virtual_toolframes(Fixture(humerus_length=length))
-        r = map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels).chosen
         desired = Desired(times=r.times, q=r.q, T_EE_H=r.T_EE_H, humerus_length=length)
         perfect = verify(traj, AchievedJoints(r.times, r.q, r.T_R_MC, r.T_EE_H))
         errs = verification_loads(perfect, length)[3]
