@@ -505,19 +505,49 @@ def _verify_capture(capture: Path, out: Path, report: bool = False) -> dict[str,
     return {"all_pass": bool(result.all_passed), "doc": doc}
 
 
+REFINE_KEYS = ("iterations", "operator_filter", "virtual_iterations")
+"""The ``[settings.refine]`` keys: :class:`~humrep_lab.program.refine.RefineSettings` fields."""
+
+
+def refine_settings(table) -> object:
+    """The refinement's settings from a protocol's ``[settings.refine]`` table (``iterations``
+    default 2 here; the others ``RefineSettings``' defaults); raises :class:`InputFormatError`
+    naming the table for an unknown key or a bad value."""
+    from humrep_lab.program.refine import RefineSettings
+
+    unknown = sorted(set(table) - set(REFINE_KEYS))
+    if unknown:
+        raise InputFormatError(f"unknown key(s) {', '.join(unknown)}", field="settings.refine",
+                               expected=", ".join(REFINE_KEYS))
+    chosen = {k: table[k] for k in REFINE_KEYS if k in table}
+    chosen.setdefault("iterations", 2)
+    if not all(isinstance(chosen[k], int) and not isinstance(chosen[k], bool)
+               for k in ("iterations", "virtual_iterations") if k in chosen):
+        raise InputFormatError(f"{chosen}", field="settings.refine",
+                               expected="iterations and virtual_iterations whole numbers")
+    try:
+        return RefineSettings(**chosen)
+    except HumrepError as exc:
+        raise InputFormatError(str(exc), field="settings.refine") from None
+
+
 def refine_step(ctx: StepContext) -> StepOutcome:
     """Correct segment times and waypoints from the robot's own runs (iterative learning): each
     iteration is uploaded under its own name, run while recording, and measured from the
     controller's joint stream; stops when the study's goals are met or after ``iterations``
-    (``[settings.refine]``, default 2). Skipped when the last verification met every goal."""
+    (``[settings.refine]``, default 2; also ``operator_filter`` and ``virtual_iterations``, the
+    :class:`~humrep_lab.program.refine.RefineSettings` fields: model iterations on the model
+    identified from the runs before each robot run, fewer runs on the specimen for more
+    compute). Skipped when the last verification met every goal."""
     import dataclasses
 
     from humrep_lab.fileio import write_json
     from humrep_lab.program.motion_program import to_tp
-    from humrep_lab.program.refine import RefineSettings, best_iteration, goals_met, refine
+    from humrep_lab.program.refine import best_iteration, goals_met, refine
     from humrep_lab.program.refine_cli import load_inputs
     from instruments.fanuc.ls import program_name, save_ls
 
+    settings = refine_settings(ctx.settings)          # bad settings fail before any work
     if ctx.has_step("verify"):
         _, rec = ctx.completed("verify")
         if rec.summary.get("all_pass"):
@@ -525,7 +555,7 @@ def refine_step(ctx: StepContext) -> StepOutcome:
     mapping = ctx.output("map", "mapping")
     trial, T_R_MC, desired, mp = load_inputs(ctx.output("prepare", "trajectory"), mapping,
                                              ctx.output("program", "program"))
-    n = int(ctx.settings.get("iterations", 2))
+    n = settings.iterations
     expected = float(desired.times[-1] - desired.times[0])
     counter = {"k": 0}
     base = mp.name
@@ -557,8 +587,7 @@ def refine_step(ctx: StepContext) -> StepOutcome:
             "loads") if k in it.metrics}})
         ctx.progress(it.index + 1, n + 1, "refinement iterations")
 
-    its = refine(trial, T_R_MC, desired, mp, execute, RefineSettings(iterations=n),
-                 on_iteration=keep)
+    its = refine(trial, T_R_MC, desired, mp, execute, settings, on_iteration=keep)
     best = best_iteration(its)
     bdir = f"iter_{best.index:02d}"
     v = _verify_capture(ctx.dir / bdir / "capture.mcap", ctx.dir / bdir / "replay")
