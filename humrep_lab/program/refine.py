@@ -558,8 +558,9 @@ def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None
     ``desired − achieved`` of every mapped frame the program covers, on the verification's
     time base (recorded time + the run's delay), in joint position, velocity and acceleration
     (each over its goal × the desired's RMS), against the operator of the *planner's*
-    controller model (``planner``: ``ControllerSettings()`` by default — its filter length,
-    never the plant's) with hats at the waypoints' recorded times and the gap the run showed
+    controller model (``planner``: ``ControllerSettings()`` by default; the refinement passes
+    :func:`operator_settings`, the filter length fitted to the runs — never the plant's)
+    with hats at the waypoints' recorded times and the gap the run showed
     between segments. Both the run and the operator are low-passed as verification filters
     the achieved. First and last waypoints stay. Without a measurement (``m=None``) the
     achieved is the planner model's own prediction of ``mp`` on time (no gap): the update
