@@ -183,7 +183,8 @@ def run_refine(args: argparse.Namespace) -> int:
             "goals_met": ok, "capability": capability,
             "iterations": [{k: r[k] for k in ("iteration", "points", "nmae_percent",
                                               "duration_error_percent", "tempo_error_percent",
-                                              "loads", "score", "goal_score")}
+                                              "loads", "score", "goal_score",
+                                              "operator_filter_ms") if k in r}
                            for r in rows]}
     if args.json:
         print(json.dumps(line))

@@ -110,6 +110,8 @@ def test_cli_refine_on_a_plant_and_from_a_run(setup, tmp_path, capsys):
                                         "angular_velocity", "linear_acceleration",
                                         "angular_acceleration"}
     assert set(it0["loads"]) == {"axial_force", "bending_moment", "torsional_moment"}
+    # the operator's filter length fitted to the runs so far (ms), on every iteration
+    assert all(20.0 < it["operator_filter_ms"] < 300.0 for it in line["iterations"])
     for k in range(len(line["iterations"])):
         d = tmp_path / "ref" / f"iter_{k:02d}"
         assert (d / "REFINE_TEST.LS").is_file() and (d / "run.parquet").is_file()
@@ -122,6 +124,7 @@ def test_cli_refine_on_a_plant_and_from_a_run(setup, tmp_path, capsys):
     run0 = tmp_path / "ref" / "iter_00" / "run.parquet"
     main([*common, "--achieved", str(run0), "--out", str(tmp_path / "one"), "--json"])
     one = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert 20.0 < one["iterations"][0]["operator_filter_ms"] < 300.0
     assert one["iterations"][0]["duration_error_percent"] == pytest.approx(
         it0["duration_error_percent"], abs=1e-6)
     assert (tmp_path / "one" / "iter_01" / "REFINE_TEST.LS").is_file()
