@@ -7,6 +7,7 @@ The CLI prints ``str(error)`` on one line and exits non-zero, without a tracebac
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 
@@ -43,6 +44,16 @@ class InputFormatError(HumrepError, ValueError):
         what = f"field {field}: " if field is not None else ""
         tail = f" (expected {expected})" if expected is not None else ""
         super().__init__(f"{where}{what}{problem}{tail}")
+
+
+def check_known_keys(values: Iterable[str], known: Iterable[str], field: str,
+                     expected: str) -> None:
+    """Refuse a settings table with keys outside ``known``: :class:`InputFormatError`
+    "unknown key(s) a, b" naming ``field`` (e.g. ``settings.refine``) and ``expected``."""
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise InputFormatError(f"unknown key(s) {', '.join(unknown)}", field=field,
+                               expected=expected)
 
 
 class KinematicsError(HumrepError, ValueError):

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from humrep_lab import __version__
-from humrep_lab.errors import InputFormatError
+from humrep_lab.errors import InputFormatError, check_known_keys
 
 PROBE_FORMAT = "humrep-probe"
 
@@ -46,10 +46,8 @@ class PivotSettings:
     def from_mapping(cls, values: Mapping[str, Any], where: str) -> PivotSettings:
         """From a protocol's ``[settings.pivot_probe]`` table; unknown keys are refused."""
         known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise InputFormatError(f"unknown key(s) {', '.join(unknown)}", field=where,
-                                   expected=f"PivotSettings fields ({', '.join(sorted(known))})")
+        check_known_keys(values, known, where,
+                         f"PivotSettings fields ({', '.join(sorted(known))})")
         return cls(**values)
 
 

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from humrep_lab.errors import HumrepError, InputFormatError
+from humrep_lab.errors import HumrepError, InputFormatError, check_known_keys
 from humrep_lab.session.engine import Instruments, StepContext, StepOutcome
 from humrep_lab.session.errors import InstrumentFault
 from humrep_lab.session.offline_steps import StepFailed
@@ -293,11 +293,8 @@ def calibrate_frames_step(ctx: StepContext) -> StepOutcome:
     instr = ctx.instruments
     lab = instr.extra.get("lab")
     known = {f.name for f in dataclasses.fields(PlanSettings)}
-    unknown = sorted(set(ctx.settings) - known)
-    if unknown:
-        raise InputFormatError(f"unknown key(s) {', '.join(unknown)}",
-                               field="settings.calibrate_frames",
-                               expected=f"PlanSettings fields ({', '.join(sorted(known))})")
+    check_known_keys(ctx.settings, known, "settings.calibrate_frames",
+                     f"PlanSettings fields ({', '.join(sorted(known))})")
     plan = make_plan(PlanSettings(**{k: (tuple(v) if isinstance(v, list) else v)
                                      for k, v in ctx.settings.items()}),
                      clearance=cell_clearance())
@@ -515,10 +512,7 @@ def refine_settings(table) -> object:
     naming the table for an unknown key or a bad value."""
     from humrep_lab.program.refine import RefineSettings
 
-    unknown = sorted(set(table) - set(REFINE_KEYS))
-    if unknown:
-        raise InputFormatError(f"unknown key(s) {', '.join(unknown)}", field="settings.refine",
-                               expected=", ".join(REFINE_KEYS))
+    check_known_keys(table, REFINE_KEYS, "settings.refine", ", ".join(REFINE_KEYS))
     chosen = {k: table[k] for k in REFINE_KEYS if k in table}
     chosen.setdefault("iterations", 2)
     if not all(isinstance(chosen[k], int) and not isinstance(chosen[k], bool)
