@@ -158,9 +158,7 @@ def main() -> None:
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     raw = "--raw" in sys.argv[1:]
     seeds = [int(s) for s in (args[0] if args else "1,2,3").split(",")]
-    wanted = next((a.split("=", 1)[1].split(",") for a in sys.argv[1:]
-                   if a.startswith("--variants=")),
-                  ["refine", "refine_planner_filter", "refine_pointwise"])
+    wanted = _option("--variants", "refine,refine_planner_filter,refine_pointwise").split(",")
     lag_s = float(_option("--lag-ms", "0")) / 1e3   # servo lag on the plant (benchmark only)
     virtual = int(_option("--virtual", str(VIRTUAL)))
     tally: dict[str, list[dict]] = {}

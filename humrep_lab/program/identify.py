@@ -52,6 +52,7 @@ from humrep_lab.errors import HumrepError
 from humrep_lab.program.motion_program import MotionProgram, to_tp
 from humrep_lab.program.refine import Desired, RefineSettings, measure
 from humrep_lab.robot.model import RobotModel, m20ia
+from humrep_lab.verify.signals import interp_rows
 from instruments.fanuc.controller_model import ControllerModelError, ControllerSettings, simulate
 
 Array = NDArray[np.float64]
@@ -220,7 +221,7 @@ class _Objective:
                 offsets.append(off)
                 t = pr.run_t[pr.sel]
                 tw = np.interp(t, pr.p[ok], ms.p[ok])
-                qs = np.stack([np.interp(tw, sim.times, sim.q[:, j]) for j in range(6)], axis=1)
+                qs = interp_rows(sim.times, sim.q, tw)
                 js += float(np.mean(np.sum(((qs - pr.run_q[pr.sel]) * self.w) ** 2, axis=1)))
         except (ControllerModelError, HumrepError):
             out = (np.inf, np.inf, np.inf, ())
@@ -308,11 +309,7 @@ def identify(desired: Desired, runs: Sequence[tuple[MotionProgram, Array, Array]
     f = _Objective(desired, pairs, prior, s, model)
     bounds = {"accel_time_s": s.accel_time_bounds_s, "gap_s": s.gap_bounds_s,
               "min_segment_s": s.min_segment_bounds_s}
-    x0 = {"accel_time_s": float(np.clip(prior.accel_time_s, *s.accel_time_bounds_s)),
-          "gap_s": float(np.clip((1 - prior.cnt_overlap_scale) * prior.accel_time_s,
-                                 *s.gap_bounds_s)),
-          "min_segment_s": float(np.clip(prior.min_segment_s, *s.min_segment_bounds_s)),
-          "lookahead": prior.lookahead, "round_time_to_itp": prior.round_time_to_itp}
+    x0 = _as_x(prior, s)
     prior_objective = f(x0)
     tops = [x0, _as_x(start, s)] if start is not None else _grids(f, x0, s)
     best = min((_nelder_mead(f, x, bounds, s.polish_evaluations) for x in tops), key=f)

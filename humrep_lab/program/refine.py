@@ -405,6 +405,12 @@ class RefineState:
     the learned floor, else the initial ``min_segment_s`` (the planner's line time)."""
     filter_lengths_s: list[float] = field(default_factory=list)
     """The learning operator's filter length fitted to each run so far (s)."""
+
+    @property
+    def operator_filter_s(self) -> float | None:
+        """The filter length the next update uses: the median of the fits so far (s), None
+        before any."""
+        return float(np.median(self.filter_lengths_s)) if self.filter_lengths_s else None
     peak_times_s: tuple[float, ...] = ()
     """Recorded times (s, the desired's clock) of the desired loads' peaks (from the
     verification of the first run), where the norm-optimal update weighs the error more."""
@@ -523,8 +529,10 @@ def fit_operator_filter(mp: MotionProgram, m: Measurement,
     if m.run_t is None or m.run_q is None:
         raise HumrepError("fit_operator_filter: the measurement holds no run")
     model = model or m20ia()
+    from humrep_lab.verify.signals import interp_rows
+
     tg = np.arange(m.run_t[0], m.run_t[-1] + 1e-9, mp.settings.itp_s)
-    qg = np.stack([np.interp(tg, m.run_t, m.run_q[:, j]) for j in range(6)], axis=1)
+    qg = interp_rows(m.run_t, m.run_q, tg)
     tau, _ = fit_filter_length(tg, qg, mp.q, schedule_centres(mp, m),
                                max(m.typical_excess_s, 0.0), _weights(model))
     return tau
@@ -538,7 +546,7 @@ def observe_run(state: RefineState, mp: MotionProgram, m: Measurement,
     if settings.operator_filter != "identified":
         return {}
     state.filter_lengths_s.append(fit_operator_filter(mp, m, model))
-    return {"operator_filter_ms": round(float(np.median(state.filter_lengths_s)) * 1e3, 2)}
+    return {"operator_filter_ms": round(state.operator_filter_s * 1e3, 2)}
 
 
 def operator_settings(state: RefineState, settings: RefineSettings):
@@ -546,8 +554,8 @@ def operator_settings(state: RefineState, settings: RefineSettings):
     the filter length identified from the runs so far when ``operator_filter`` asks for it."""
     from instruments.fanuc.controller_model import ControllerSettings
 
-    if settings.operator_filter == "identified" and state.filter_lengths_s:
-        return ControllerSettings(accel_time_s=float(np.median(state.filter_lengths_s)))
+    if settings.operator_filter == "identified" and state.operator_filter_s is not None:
+        return ControllerSettings(accel_time_s=state.operator_filter_s)
     return ControllerSettings()
 
 
@@ -587,10 +595,7 @@ def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None
         tg = np.arange(-2 * tau, t_rec[-1] + 2 * tau + 1e-9, itp)
     a, b = schedule_at(t_rec + offset, tau, gap)
     phi = waypoint_basis(tg, a, b, tau)
-    if m is not None:
-        qg = np.stack([np.interp(tg, run_t, m.run_q[:, j]) for j in range(6)], axis=1)
-    else:
-        qg = phi @ mp.q
+    qg = interp_rows(run_t, m.run_q, tg) if m is not None else phi @ mp.q
     if s.ilc_lowpass_hz is not None:
         qg = butterworth_filter(qg, 1.0 / itp, s.ilc_lowpass_hz, 4)
         phi = butterworth_filter(phi, 1.0 / itp, s.ilc_lowpass_hz, 4)
@@ -827,6 +832,7 @@ def _virtual_step(trial, T_R_MC: Array, desired: Desired, runs: list[Iteration],
     identification (the next one starts from it)."""
     from humrep_lab.program.identify import identify
     from humrep_lab.program.motion_program import to_tp
+    from humrep_lab.verify.signals import interp_rows
     from instruments.fanuc.controller_model import ControllerSettings, simulate
 
     ident = identify(desired, [(it.program, it.run_t, it.run_q) for it in runs], model=model,
@@ -836,16 +842,15 @@ def _virtual_step(trial, T_R_MC: Array, desired: Desired, runs: list[Iteration],
     if s.virtual_disturbance:      # run − model on the model's clock, of the start's run
         i = next(j for j, it in enumerate(runs) if it.program is start)
         sim = simulate(to_tp(start)[0], settings=fitted, model=model)
-        q_run = np.stack([np.interp(sim.times + ident.clock_offsets_s[i], runs[i].run_t,
-                                    runs[i].run_q[:, j]) for j in range(6)], axis=1)
+        q_run = interp_rows(runs[i].run_t, runs[i].run_q,
+                            sim.times + ident.clock_offsets_s[i])
         disturbance = (sim.times, q_run - sim.q)
 
     def execute(p: MotionProgram) -> tuple[Array, Array]:
         run = simulate(to_tp(p)[0], settings=fitted, model=model)
         if disturbance is None:
             return run.times, run.q
-        d = np.stack([np.interp(run.times, disturbance[0], disturbance[1][:, j])
-                      for j in range(6)], axis=1)
+        d = interp_rows(disturbance[0], disturbance[1], run.times)
         return run.times, run.q + d
 
     inner = refine(trial, T_R_MC, desired, start, execute,
