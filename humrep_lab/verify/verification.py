@@ -325,6 +325,13 @@ class VerificationResult:
     record: Record | None = None
     """Every desired frame inside the achieved record (the window plus the trimmed ends), for
     plots and ``signals.parquet``; the statistics use only ``record.in_window``."""
+    achieved_track: tuple[Array, Array] | None = None
+    """The achieved humerus on its own uniform clock, as compared: (times (K,) s on the
+    achieved clock, poses (K, 4, 4) lab frame, m) after the low-pass and any frame fit. What
+    is differentiated further (the interface loads) is differentiated here, on the achieved's
+    own samples, and only then taken at ``achieved_times``: poses interpolated between samples
+    are piecewise linear, and their second differences are artefacts of the order of the
+    acceleration itself (as the kinematic signals above are computed for the same reason)."""
 
     @property
     def frames(self) -> int:
@@ -532,7 +539,7 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
                             correlation=ta.correlation),
         axes=axes, R_axes_lab=A, nmae_percent=nmae, spans=spans,
         passed=passes(nmae, s.pass_metric), settings=s, notes=tuple(notes), tempo=tempo,
-        calibration_error=calibration, record=record,
+        calibration_error=calibration, record=record, achieved_track=(t_a, T_a),
         humerus_length_assumed_m=length_assumed)
 
 

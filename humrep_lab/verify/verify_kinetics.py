@@ -1,9 +1,14 @@
 """Kinetics of a verification: the interface loads of the desired and the achieved motion.
 
 Both are computed from the humerus poses the verification compared (lab frame): the desired on
-its own clock, the achieved on the achieved clock (physical time, so a slow robot gives smaller
-inertial loads, as it would on the bench), then compared frame by frame, i.e. on the desired
-clock after the time alignment. Written as ``kinetics.parquet`` and ``kinetics.json``.
+its own frames, the achieved on its own uniform samples and clock (physical time, so a slow
+robot gives smaller inertial loads, as it would on the bench; ``VerificationResult.
+achieved_track``), then taken at the compared achieved times and compared frame by frame, i.e.
+on the desired clock after the time alignment. Differentiating the achieved poses after
+interpolating them onto the desired frames would not do: interpolated poses are piecewise
+linear between samples, so their second differences jitter by the order of the acceleration
+itself (a 6 % bending-moment error at peak from that alone on an 8 ms robot stream compared
+with a 200 Hz trial). Written as ``kinetics.parquet`` and ``kinetics.json``.
 """
 
 from __future__ import annotations
@@ -39,7 +44,10 @@ def verification_loads(result: VerificationResult, humerus_length: float | None
     activity = parse_activity(result.activity, strict=False)
     model = ProsthesisModel.for_activity(activity, humerus_length or DEFAULT_HUMERUS_LENGTH_M)
     desired = interface_loads(result.times, result.T_lab_humerus_desired, model)
-    achieved = interface_loads(result.achieved_times, result.T_lab_humerus_achieved, model)
+    if result.achieved_track is not None:   # differentiated on its own samples, then taken
+        achieved = interface_loads(*result.achieved_track, model).at(result.achieved_times)
+    else:
+        achieved = interface_loads(result.achieved_times, result.T_lab_humerus_achieved, model)
     achieved = dataclasses.replace(achieved, times=desired.times)
     return model, desired, achieved, kinetic_errors(desired, achieved, activity=activity)
 

@@ -91,3 +91,37 @@ def test_a_recorded_humerus_length_is_not_assumed(trial, capsys):
     assert "humerus length" not in capsys.readouterr().err
     assert json.loads((out / "kinetics.json").read_text())["humerus_length_assumed_m"] is None
     assert json.loads((out / "verification.json").read_text())["humerus_length_assumed_m"] is None
+
+
+def test_achieved_loads_are_differentiated_on_the_achieved_samples():
+    """The same closed-form motion sampled at 200 Hz (desired) and at 8 ms (achieved, the
+    robot's interpolation period): the loads must agree up to the discretisation error of the
+    three-point derivatives and of linear interpolation between 8 ms samples, about
+    (2π f h)²/8 ≈ 0.3 % of the amplitude for the motion's fastest content (f ≈ 3 Hz, the
+    products of its 1.6 Hz terms). Differentiating poses interpolated onto the desired frames
+    instead puts second-difference artefacts of the order of the acceleration itself into the
+    loads (several % here)."""
+    from humrep_lab.motion.trajectory import Trajectory
+    from humrep_lab.verify.verification import VerifySettings, verify
+    from humrep_lab.verify.verify_kinetics import verification_loads
+
+    from .test_verify_cli import exp_so3, make_pose
+
+    def motion(t):
+        w = np.stack([0.9 * np.sin(2 * np.pi * 0.8 * t), 0.3 * np.sin(2 * np.pi * 1.3 * t),
+                      0.2 * np.cos(2 * np.pi * 0.5 * t)], axis=1)
+        p = np.stack([0.15 * np.sin(2 * np.pi * 0.8 * t), 0.05 * np.cos(2 * np.pi * 1.1 * t),
+                      1.3 + 0.1 * np.sin(2 * np.pi * 1.6 * t)], axis=1)
+        return make_pose(exp_so3(w), p)
+
+    t_d = np.arange(600) / 200.0
+    t_a = np.arange(0.0, 3.0, 0.008)
+    d = desired_traj().replace(humerus_length=0.31)
+    np.testing.assert_allclose(motion(t_d), d.T_lab_humerus, atol=1e-12)   # the same motion
+    res = verify(d, Trajectory(times=t_a, T_lab_humerus=motion(t_a)),
+                 settings=VerifySettings(cutoff_hz=None, frame_fit="none"))
+    assert abs(res.alignment.offset_s) < 1e-4
+    errs = verification_loads(res, 0.31)[3]
+    for name in ("axial_force", "bending_moment", "torsional_moment"):
+        assert errs[name]["error_at_peak_pct"] < 1.0, name
+        assert errs[name]["mae_pct"] < 1.0, name
