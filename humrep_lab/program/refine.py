@@ -414,6 +414,10 @@ class RefineState:
     peak_times_s: tuple[float, ...] = ()
     """Recorded times (s, the desired's clock) of the desired loads' peaks (from the
     verification of the first run), where the norm-optimal update weighs the error more."""
+    desired_peak: Array | None = None
+    """The desired's peak |q̈| (6,) rad/s² over the first program's frames (capability)."""
+    run_peaks: list[Array] = field(default_factory=list)
+    """Each run's sustained peak |q̈| (6,) rad/s² (``program/capability.py``)."""
 
 
 def _merge(C: Array, excess: float, floor: float, q: Array, model: RobotModel
@@ -760,40 +764,17 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
     every goal is met or ``settings.iterations`` refinements were made. ``execute`` is the only
     view of the robot (a plant, the controller's joint stream); ``verify_settings`` those of
     the verification that scores each run (e.g. the trial's trim, a known clock)."""
-    from humrep_lab.program.capability import (
-        CapabilitySettings,
-        desired_peak,
-        estimate_capability,
-        peak_acceleration,
-    )
-
     model = model or m20ia()
     state = RefineState(min_segment_s=initial.settings.min_segment)
     out: list[Iteration] = []
-    d_peak = desired_peak(desired.times, desired.q, initial.indices)
-    run_peaks: list[Array] = []
     mp = initial
     best: tuple[float, MotionProgram, Measurement] | None = None
     s = settings
     virtual = ident = None       # the virtual iterations' summary and identification
     for k in range(settings.iterations + 1):
         run_t, run_q = execute(mp)
-        m = measure(desired, mp, run_t, run_q, s, model)
-        metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, verify_settings)
-        metrics["learned_min_segment_ms"] = round(state.min_segment_s * 1e3, 2)
-        metrics.update(observe_run(state, mp, m, s, model))
-        if not state.peak_times_s:
-            state.peak_times_s = tuple(v["peak_time_s"] for v in metrics["loads"].values())
-        # verification maps desired time t to run time offset + t; mp.times[0] is 0 on the
-        # refinement's recorded time base
-        m = dataclasses.replace(m, compared_offset_s=metrics["alignment_offset_s"]
-                                + float(mp.times[0]))
-        metrics["score"] = round(score(metrics), 4)
-        metrics["goal_score"] = round(goal_score(metrics), 4)
-        # the acceleration capability the runs so far show (program/capability.py)
-        run_peaks.append(peak_acceleration(run_t, run_q, CapabilitySettings().sustain))
-        metrics["capability"] = estimate_capability(
-            d_peak, run_peaks, model.limits.velocity).as_dict()
+        metrics, m = assess_run(trial, T_R_MC, desired, mp, run_t, run_q, state, s, model,
+                                verify_settings)
         if k > 0:       # how this iteration's waypoints were learned from the previous runs
             metrics["path_update"] = state.history[-1]["path_update"]
             if virtual is not None:
@@ -812,15 +793,65 @@ def refine(trial, T_R_MC: Array, desired: Desired, initial: MotionProgram,
                                     path_gain=0.5 * s.path_gain,
                                     ilc_gain=0.5 * s.ilc_gain,
                                     inverse_gain=0.5 * s.inverse_gain)
-        if s.virtual_iterations > 0:
-            mp, virtual, ident = _virtual_step(trial, T_R_MC, desired, out, best[1], s, model,
-                                               verify_settings, ident)
-            if virtual["chosen"] > 0:
-                state.history.append({"path_update": "virtual"})
-                continue
-        # one step on the best run (also when the model found nothing better than its program)
-        mp = refine_step(desired, best[1], best[2], state, s, model)
+        mp, virtual, ident = next_program(trial, T_R_MC, desired, out, best[1], best[2],
+                                          state, s, model, verify_settings, ident)
     return out
+
+
+def assess_run(trial, T_R_MC: Array, desired: Desired, mp: MotionProgram, run_t: Array,
+               run_q: Array, state: RefineState, settings: RefineSettings,
+               model: RobotModel | None = None, verify_settings=None
+               ) -> tuple[dict, Measurement]:
+    """Measure and score one run (``run_t`` (M,) s, ``run_q`` (M, 6) URDF rad) of ``mp`` and
+    learn from it into ``state``: the study's metrics (:func:`run_metrics`) plus the score,
+    the goal score, the learned floor, the operator's filter length so far and the
+    acceleration capability over every run so far (``program/capability.py``). The
+    measurement returned compares on the verification's delay (what the next update uses)."""
+    from humrep_lab.program.capability import (
+        CapabilitySettings,
+        desired_peak,
+        estimate_capability,
+        peak_acceleration,
+    )
+
+    model = model or m20ia()
+    m = measure(desired, mp, run_t, run_q, settings, model)
+    metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, verify_settings)
+    metrics["learned_min_segment_ms"] = round(state.min_segment_s * 1e3, 2)
+    metrics.update(observe_run(state, mp, m, settings, model))
+    if not state.peak_times_s:
+        state.peak_times_s = tuple(v["peak_time_s"] for v in metrics["loads"].values())
+    # verification maps desired time t to run time offset + t; mp.times[0] is 0 on the
+    # refinement's recorded time base
+    m = dataclasses.replace(m, compared_offset_s=metrics["alignment_offset_s"]
+                            + float(mp.times[0]))
+    metrics["score"] = round(score(metrics), 4)
+    metrics["goal_score"] = round(goal_score(metrics), 4)
+    if state.desired_peak is None:
+        state.desired_peak = desired_peak(desired.times, desired.q, mp.indices)
+    state.run_peaks.append(peak_acceleration(run_t, run_q, CapabilitySettings().sustain))
+    metrics["capability"] = estimate_capability(
+        state.desired_peak, state.run_peaks, model.limits.velocity).as_dict()
+    return metrics, m
+
+
+def next_program(trial, T_R_MC: Array, desired: Desired, runs: list[Iteration],
+                 start: MotionProgram, start_m: Measurement, state: RefineState,
+                 settings: RefineSettings, model: RobotModel, verify_settings=None,
+                 previous=None) -> tuple[MotionProgram, dict | None, object]:
+    """The next robot program from the runs so far: with ``virtual_iterations`` > 0 the
+    program the identified model scores best after refining ``start`` on it (when that is
+    not ``start`` itself), else one :func:`refine_step` on ``start`` (the best run's program)
+    and its measurement ``start_m``. Also the virtual iterations' summary and the
+    identification (None without virtual iterations; ``previous`` is the last one)."""
+    virtual = ident = None
+    if settings.virtual_iterations > 0:
+        mp, virtual, ident = _virtual_step(trial, T_R_MC, desired, runs, start, settings,
+                                           model, verify_settings, previous)
+        if virtual["chosen"] > 0:
+            state.history.append({"path_update": "virtual"})
+            return mp, virtual, ident
+    return refine_step(desired, start, start_m, state, settings, model), virtual, ident
 
 
 def _virtual_step(trial, T_R_MC: Array, desired: Desired, runs: list[Iteration],
@@ -885,10 +916,12 @@ __all__ = [
     "Measurement",
     "RefineSettings",
     "RefineState",
+    "assess_run",
     "best_iteration",
     "fit_operator_filter",
     "goals_met",
     "measure",
+    "next_program",
     "observe_run",
     "operator_settings",
     "program_from_tp",

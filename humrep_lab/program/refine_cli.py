@@ -93,25 +93,16 @@ def run_refine(args: argparse.Namespace) -> int:
     from humrep_lab import __version__
     from humrep_lab.fileio import write_json
     from humrep_lab.motion.formats.seed import read_joint_table
-    from humrep_lab.program.capability import (
-        CapabilitySettings,
-        desired_peak,
-        estimate_capability,
-        peak_acceleration,
-    )
     from humrep_lab.program.motion_program import to_tp
     from humrep_lab.program.refine import (
+        Iteration,
         RefineSettings,
         RefineState,
+        assess_run,
         best_iteration,
-        goal_score,
         goals_met,
-        measure,
-        observe_run,
+        next_program,
         refine,
-        refine_step,
-        run_metrics,
-        score,
     )
     from humrep_lab.robot.model import m20ia
 
@@ -152,23 +143,21 @@ def run_refine(args: argparse.Namespace) -> int:
         best = best_iteration(its)
         best_index, ok = best.index, goals_met(best.metrics)
         executed_on = f"plant {args.plant} (simulated controller)"
+        next_doc = None
     else:
+        model = m20ia()
         run_t, run_q = read_joint_table(Path(args.achieved))
-        m = measure(desired, mp, run_t, run_q, settings)
-        metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, vsettings)
-        metrics["score"] = round(score(metrics), 4)
-        metrics["goal_score"] = round(goal_score(metrics), 4)
-        metrics["capability"] = estimate_capability(
-            desired_peak(desired.times, desired.q, mp.indices),
-            [peak_acceleration(run_t, run_q, CapabilitySettings().sustain)],
-            m20ia().limits.velocity).as_dict()
-        state = RefineState(mp.settings.min_segment, peak_times_s=tuple(
-            v["peak_time_s"] for v in metrics["loads"].values()))
-        metrics.update(observe_run(state, mp, m, settings))
+        state = RefineState(mp.settings.min_segment)
+        metrics, m = assess_run(trial, T_R_MC, desired, mp, run_t, run_q, state, settings,
+                                model, vsettings)
         _write_iteration(out, 0, mp, run_t, run_q, metrics)
         rows.append({"iteration": 0, **metrics})
-        nxt = refine_step(desired, mp, m, state, settings)
+        # the next program as refine() makes it: on the identified model first, if asked
+        nxt, virtual, _ = next_program(trial, T_R_MC, desired,
+                                       [Iteration(0, mp, run_t, run_q, metrics)], mp, m, state,
+                                       settings, model, vsettings)
         _write_iteration(out, 1, nxt)
+        next_doc = {"path_update": state.history[-1]["path_update"], "virtual": virtual}
         best_index, ok = 0, goals_met(metrics)
         executed_on = f"run {args.achieved}"
     capability = rows[-1]["capability"]      # over every run (program/capability.py)
@@ -176,6 +165,7 @@ def run_refine(args: argparse.Namespace) -> int:
            "mapping": str(args.mapping), "executed_on": executed_on,
            "iterations": rows, "best_iteration": best_index, "goals_met": ok,
            "capability": capability,
+           "next_program": next_doc,
            "settings": {k: getattr(settings, k) for k in settings.__dataclass_fields__},
            "humrep_lab_version": __version__}
     write_json(out / "refine.json", doc)
