@@ -10,16 +10,19 @@ the duration error (%), the loads' error at peak (%), and whether every goal was
 velocity 10 %, acceleration 15 %, duration 1 %, loads at peak 10 %) and in which iteration.
 Predictions on simulated plants, not measurements.
 
-Each cell is refined in the same run with the defaults (``refine/...``: the norm-optimal
-update through the planner's controller model with the filter length fitted to the runs,
-``RefineSettings.operator_filter="identified"``, model inversion while the tempo is off), with
-the planner's assumed filter length instead (``refine_planner_filter/...``: the previous
-default) and with the earlier pointwise update (``refine_pointwise/...``: 0.7 x each
-waypoint's own error, pass-time errors while the tempo is off); ``--variants=refine,...``
-picks some; ``refine_virtual`` (not run by default) precedes every refined run by
-``--virtual=V`` (default 6) refinements on the controller model identified from the runs so far
-(``program/identify.py``, ``RefineSettings.virtual_iterations``), ``refine_virtual_d`` also
-replays the model's residual on the best run as a disturbance. ``--lag-ms=L`` passes the
+Each cell is refined in the same run with the defaults (``refine/...``: before every refined
+run, ``--virtual=V`` (default ``RefineSettings.virtual_iterations``, 6) refinements on the
+controller model identified from the runs so far, ``program/identify.py``; each of them and
+each refinement from a run the norm-optimal update through the planner's controller model
+with the filter length fitted to the runs, ``RefineSettings.operator_filter="identified"``,
+model inversion while the tempo is off), without the virtual iterations
+(``refine_no_virtual/...``: one learning step per run, the previous default) and with the
+earlier pointwise update (``refine_pointwise/...``: 0.7 x each waypoint's own error, pass-time
+errors while the tempo is off, no virtual iterations); ``--variants=refine,...`` picks some;
+not run by default: ``refine_planner_filter`` (no virtual iterations, the planner's assumed
+filter length in the operator: the default before the fitted one) and ``refine_virtual_d``
+(the defaults, each virtual run plus the model's residual on the best run as a
+disturbance). ``--lag-ms=L`` passes the
 plant's joints through a first-order servo lag of L ms (a structure the planner's model does
 not have). Every line also says how far the desired joint accelerations exceed the plant's joint
 acceleration limit (v_max / the plant's filter length; ground truth, for the benchmark's
@@ -72,9 +75,6 @@ from humrep_lab.verify.verification import AchievedJoints, verify
 from humrep_lab.verify.verify_kinetics import verification_loads
 from instruments.fanuc.controller_model import simulate
 from instruments.fanuc.plant import random_plant
-
-VIRTUAL = 6
-"""Virtual iterations of the ``refine_virtual`` variants (``--virtual=V`` overrides)."""
 
 ACTIVITY = {"cmu_14_14_jumpingjacks": "JJ", "cmu_09_06_run": "JO", "hdm05_jog_c3d": "JO",
             "pyomeca_boxlift": "JL"}
@@ -158,9 +158,9 @@ def main() -> None:
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     raw = "--raw" in sys.argv[1:]
     seeds = [int(s) for s in (args[0] if args else "1,2,3").split(",")]
-    wanted = _option("--variants", "refine,refine_planner_filter,refine_pointwise").split(",")
+    wanted = _option("--variants", "refine,refine_no_virtual,refine_pointwise").split(",")
     lag_s = float(_option("--lag-ms", "0")) / 1e3   # servo lag on the plant (benchmark only)
-    virtual = int(_option("--virtual", str(VIRTUAL)))
+    virtual = int(_option("--virtual", str(RefineSettings().virtual_iterations)))
     tally: dict[str, list[dict]] = {}
     for name in bench_mapping.TRIALS:
         traj, r = prepare(name, raw)
@@ -180,14 +180,14 @@ def main() -> None:
         near = np.zeros(len(r.times), dtype=bool)
         for tp in peaks:
             near |= np.abs(r.times - tp) <= 0.05
-        variants = {"refine": RefineSettings(iterations=3),
-                    "refine_planner_filter": RefineSettings(iterations=3,
+        variants = {"refine": RefineSettings(iterations=3, virtual_iterations=virtual),
+                    "refine_no_virtual": RefineSettings(iterations=3, virtual_iterations=0),
+                    "refine_planner_filter": RefineSettings(iterations=3, virtual_iterations=0,
                                                             operator_filter="planner"),
                     "refine_pointwise": RefineSettings(iterations=3, path_update="pointwise",
                                                        untimed_path="pass",
-                                                       operator_filter="planner"),
-                    # virtual iterations on the model identified from the runs (identify.py)
-                    "refine_virtual": RefineSettings(iterations=3, virtual_iterations=virtual),
+                                                       operator_filter="planner",
+                                                       virtual_iterations=0),
                     "refine_virtual_d": RefineSettings(iterations=3, virtual_iterations=virtual,
                                                        virtual_disturbance=True)}
         variants = {k: v for k, v in variants.items() if k in wanted}

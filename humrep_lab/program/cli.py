@@ -12,6 +12,7 @@ from humrep_lab import __version__
 from humrep_lab.cliargs import number
 from humrep_lab.errors import InputFormatError
 from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
+from humrep_lab.program.refine_defaults import VIRTUAL_ITERATIONS
 
 _fraction = number(float, minimum=0, inclusive=False, maximum=1, what="a fraction in (0, 1]")
 _cnt = number(int, minimum=0, maximum=100, what="a CNT value 0..100")
@@ -458,10 +459,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="iterate on a simulated controller (humrep sim plant)")
     r.add_argument("--iterations", type=int, default=3, metavar="N",
                    help="refinements at most with --plant (default 3)")
-    r.add_argument("--virtual-iterations", type=int, default=0, metavar="V",
-                   help="with --plant: before each refined run, identify the controller "
-                        "model's constants from the runs so far and refine V times on that "
-                        "model (default 0: off)")
+    r.add_argument("--virtual-iterations", type=int, default=VIRTUAL_ITERATIONS,
+                   metavar="V",
+                   help="before each refined run (with --achieved: before the next program), "
+                        "identify the controller model's constants from the runs so far and "
+                        f"refine up to V times on that model (default {VIRTUAL_ITERATIONS}; "
+                        "0: off, one learning step per run)")
     r.add_argument("--json", action="store_true", help="one JSON line")
     p.add_argument("--cell", metavar="CELL.toml", default=None,
                    help="program check: the robot cell for the clearance checks (default: "

@@ -61,6 +61,7 @@ from humrep_lab.program.motion_program import (
     ProgramSettings,
     time_program,
 )
+from humrep_lab.program.refine_defaults import VIRTUAL_ITERATIONS
 from humrep_lab.robot.kinematics import fk
 from humrep_lab.robot.limits import clip_to_position_limits, velocity_utilisation
 from humrep_lab.robot.model import RobotModel, m20ia
@@ -167,11 +168,12 @@ class RefineSettings:
     learn_on_loads: bool = False
     """Which score decides whether an iteration is built upon: the kinematic ``score``
     (False) or the ``goal_score`` with the loads' error at peak (True)."""
-    virtual_iterations: int = 0
+    virtual_iterations: int = VIRTUAL_ITERATIONS
     """Before each refined robot run: identify the controller model's constants from the runs
     so far (``program/identify.py``) and refine up to this many times on that model (each
     iteration a model prediction, no robot); the program the model scores best is run. 0: off
-    (each run's program comes from one :func:`refine_step` on the best run)."""
+    (each run's program comes from one :func:`refine_step` on the best run). Why 6 by
+    default: :data:`~humrep_lab.program.refine_defaults.VIRTUAL_ITERATIONS`."""
     virtual_disturbance: bool = False
     """Add the identified model's residual on the best run (run − model, on the model's clock)
     to every virtual run: what the model does not explain, taken as repeatable."""

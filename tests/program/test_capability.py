@@ -13,7 +13,7 @@ from humrep_lab.program.capability import (
     peak_acceleration,
 )
 from humrep_lab.program.motion_program import build_program, to_tp
-from humrep_lab.program.refine import Desired, refine
+from humrep_lab.program.refine import Desired, RefineSettings, refine
 from humrep_lab.robot import fk, m20ia
 from instruments.fanuc.controller_model import ControllerSettings, simulate
 from tests.program.test_motion_program import T_EE_H, mapped
@@ -36,7 +36,10 @@ def _refined(speed: float, tau: float):
         run = simulate(to_tp(p)[0], settings=plant)
         return run.times, run.q
 
-    its = refine(trial, np.eye(4), desired, build_program(t, q, T_EE_H, 0.3, "CAP"), execute)
+    # the estimator's subject is the runs, not where their programs came from: one learning
+    # step per run (no virtual iterations) keeps the test short
+    its = refine(trial, np.eye(4), desired, build_program(t, q, T_EE_H, 0.3, "CAP"), execute,
+                 RefineSettings(virtual_iterations=0))
     truth = MODEL.limits.velocity / tau          # the plant's limit: the test's knowledge only
     return its[-1].metrics["capability"], peak_acceleration(t, q), truth
 
@@ -106,7 +109,7 @@ def test_no_false_alarm_on_the_real_box_lift(realdata):
         return run.times, run.q
 
     its = refine(traj, r.T_R_MC, desired, build_program(r.times, r.q, r.T_EE_H, length, "BL"),
-                 execute)
+                 execute, RefineSettings(virtual_iterations=0))
     truth = MODEL.limits.velocity / plant.accel_time_s
     assert np.max(peak_acceleration(r.times, r.q) / truth) < 0.8     # measured 0.77
     for it in its:
@@ -144,7 +147,8 @@ def test_cli_prints_the_recommendation_and_keeps_the_exit_code(tmp_path, capsys)
     code = main(["program", "refine", "--desired", str(tmp_path / "trial_JJ.parquet"),
                  "--mapping", str(tmp_path / "trial.mapping.json"),
                  "--program", str(tmp_path / "prog" / "CAP.LS"),
-                 "--plant", str(tmp_path / "plant.toml"), "--out", str(tmp_path / "ref")])
+                 "--plant", str(tmp_path / "plant.toml"), "--virtual-iterations", "0",
+                 "--out", str(tmp_path / "ref")])
     out = capsys.readouterr().out
     doc = json.loads((tmp_path / "ref" / "refine.json").read_text())
     assert code == (0 if doc["goals_met"] else 1)          # unchanged by the recommendation

@@ -69,7 +69,7 @@ def test_identification_recovers_the_plant_it_is_not_told(setup, identified):  #
     assert np.sqrt(np.mean((d - np.median(d)) ** 2)) <= s.profile_tolerance_s
 
 
-def test_the_virtual_iterations_are_off_by_default(setup, monkeypatch):  # noqa: F811
+def test_no_identification_without_virtual_iterations(setup, monkeypatch):  # noqa: F811
     import humrep_lab.program.identify as ident
 
     def fail(*a, **k):
@@ -78,8 +78,7 @@ def test_the_virtual_iterations_are_off_by_default(setup, monkeypatch):  # noqa:
     monkeypatch.setattr(ident, "identify", fail)
     trial, desired, mp = setup
     its = refine(trial, np.eye(4), desired, mp, lambda p: _run(p),
-                 RefineSettings(iterations=1))
-    assert RefineSettings().virtual_iterations == 0
+                 RefineSettings(iterations=1, virtual_iterations=0))
     assert all("virtual" not in it.metrics for it in its)
 
 
