@@ -66,6 +66,8 @@ from _common import emit
 from humrep_lab.mapping.sweep import map_toolframes
 from humrep_lab.mapping.toolframes import Fixture, virtual_toolframes
 from humrep_lab.motion.activities import parse_activity
+from humrep_lab.motion.prepare import LOWPASS_ORDER
+from humrep_lab.motion.settings import STUDY_LOWPASS_HZ
 from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
 from humrep_lab.program.motion_program import build_program, to_tp
 from humrep_lab.program.refine import Desired, RefineSettings, best_iteration, goals_met, refine
@@ -123,7 +125,7 @@ def prepare(name: str, raw: bool = False):
     traj = bench_mapping.load(_path(path), seconds, overground)
     traj = traj.replace(activity=parse_activity(ACTIVITY[name]).value)
     if not raw:
-        traj = smooth_butterworth(traj, 6.0, 4)
+        traj = smooth_butterworth(traj, STUDY_LOWPASS_HZ, LOWPASS_ORDER)
     traj = smooth_gaussian(traj)
     vt = virtual_toolframes(Fixture(humerus_length=traj.humerus_length_or_default))
     return traj, map_toolframes(traj.times, traj.T_lab_humerus, vt.T_EE_H, vt.labels).chosen

@@ -169,7 +169,8 @@ def _convert(args: argparse.Namespace) -> int:
                                rate_hz=args.rate, smooth=args.smooth,
                                augment=0 if args.augment is None else args.augment,
                                remove_progression=args.remove_progression,
-                               despike=args.despike, slow_down=args.slow_down)
+                               despike=args.despike, slow_down=args.slow_down,
+                               lowpass_hz=args.lowpass)
     refuse_overwriting_input([args.file], out)
     output_file(out)
     traj = _read(args.file, args.side)
@@ -264,6 +265,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--slow-down", type=_factor, default=1.0, metavar="F",
                    help="stretch time by F before smoothing (speeds x 1/F, accelerations and "
                         "inertial loads x 1/F^2; default: 1, recorded speed)")
+    c.add_argument("--lowpass", type=_positive, default=None, metavar="HZ",
+                   help="zero-phase 4th-order Butterworth low-pass at HZ on the recorded clock, "
+                        "as the study's desired data were at capture (6 Hz; default: none)")
     c.add_argument("--smooth", action="store_true", help="Gaussian smoothing (15/10/7)")
     c.add_argument("--remove-progression", action="store_true",
                    help="subtract the body's mean horizontal velocity (overground running: "

@@ -1,6 +1,6 @@
 """The conversion pipeline of ``humrep motion convert`` (also used by the demo and the
-benchmarks): window → despike → remove progression → slow down → resample → smooth →
-augment, with a provenance
+benchmarks): window → despike → remove progression → low-pass → slow down → resample →
+smooth → augment, with a provenance
 record of what was done (JSON-able, stored in the output's metadata)."""
 
 from __future__ import annotations
@@ -26,10 +26,14 @@ from humrep_lab.motion.glitches import despike
 from humrep_lab.motion.kinematics import resample
 from humrep_lab.motion.progression import remove_progression
 from humrep_lab.motion.settings import AUTO, ConvertSettings
-from humrep_lab.motion.smoothing import smooth_gaussian
+from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
 from humrep_lab.motion.trajectory import Trajectory
 
 __all__ = ["AUTO", "ConvertSettings", "prepare"]
+
+LOWPASS_ORDER = 4
+"""Order of the ``lowpass_hz`` Butterworth filter before its forward-backward doubling (the
+study's capture: 4th order, 6 Hz)."""
 
 
 def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, dict[str, Any]]:
@@ -72,6 +76,16 @@ def prepare(traj: Trajectory, settings: ConvertSettings) -> tuple[Trajectory, di
         traj, v = remove_progression(traj)
         ops.append({"op": "remove_progression", "velocity_m_s": [round(float(c), 6) for c in v],
                     "note": "constant horizontal velocity removed: accelerations unchanged"})
+
+    if settings.lowpass_hz is not None:
+        hz = settings.lowpass_hz
+        if not (math.isfinite(hz) and hz > 0):
+            raise InputFormatError(f"{hz!r}", field="--lowpass", expected="a cut-off > 0 Hz")
+        traj = smooth_butterworth(traj, hz, LOWPASS_ORDER)
+        ops.append({"op": "lowpass", "method": "butterworth", "order": LOWPASS_ORDER,
+                    "zero_phase": True, "cutoff_hz": hz, "frames": len(traj),
+                    "note": "on the recorded clock, as the study's desired data were at "
+                            "capture (AADL, 6 Hz)"})
 
     slow = settings.slow_down
     if not (math.isfinite(slow) and slow >= 1.0):

@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from humrep_lab.errors import HumrepError, InputFormatError
+from humrep_lab.errors import HumrepError, InputFormatError, check_known_keys
 from humrep_lab.session.engine import StepContext, StepOutcome
 from humrep_lab.session.errors import SessionError
 
@@ -41,21 +41,29 @@ def _setting(ctx: StepContext, key: str, default: Any, kind: type | tuple[type, 
     return v
 
 
+PREPARE_KEYS = ("rate_hz", "smooth", "remove_progression", "lowpass_hz")
+"""The ``[settings.prepare]`` keys (:class:`~humrep_lab.motion.settings.ConvertSettings`
+fields the session sets)."""
+
+
 def prepare_step(ctx: StepContext) -> StepOutcome:
-    """Read the trial, window, resample, smooth (``[settings.prepare]``: rate_hz 200,
-    smooth true, remove_progression false); writes ``trial.parquet``."""
+    """Read the trial, window, low-pass, resample, smooth (``[settings.prepare]``: rate_hz
+    200, smooth true, remove_progression false, lowpass_hz none); writes ``trial.parquet``."""
     from humrep_lab.motion.io import read_trajectory, write_trajectory
     from humrep_lab.motion.prepare import prepare
     from humrep_lab.motion.settings import ConvertSettings
 
     trial = ctx.spec.trial
     assert trial is not None
+    check_known_keys(ctx.settings, PREPARE_KEYS, "settings.prepare", ", ".join(PREPARE_KEYS))
+    lowpass = _setting(ctx, "lowpass_hz", None, (int, float))
     raw = read_trajectory(_trial_file(trial.path), side=trial.side)
     settings = ConvertSettings(
         start_s=trial.start_s, end_s=trial.end_s, activity=trial.activity,
         rate_hz=float(_setting(ctx, "rate_hz", 200.0, (int, float))),
         smooth=bool(_setting(ctx, "smooth", True, bool)),
-        remove_progression=bool(_setting(ctx, "remove_progression", False, bool)))
+        remove_progression=bool(_setting(ctx, "remove_progression", False, bool)),
+        lowpass_hz=None if lowpass is None else float(lowpass))
     traj, provenance = prepare(raw, settings)
     out = ctx.dir / f"{trial.name}.parquet"
     write_trajectory(traj, out, metadata={"humrep_provenance": json.dumps(provenance)})

@@ -180,3 +180,44 @@ def test_real_cmu_trial_info_and_convert(cmu_jj: Path, tmp_path: Path,
     back = read_trajectory(dst)
     assert len(back) == 761 + 6
     assert np.isfinite(back.T_lab_humerus).all()
+
+
+def test_convert_lowpass_removes_what_the_study_s_capture_filtered(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--lowpass 6``: a 25 Hz ripple of 0.02 rad on the 0.8 Hz swing is removed (the zero-
+    phase 4th-order Butterworth's power gain there is 1/(1 + (25/6)^8) ≈ 1e-5) and the swing
+    and the constant velocity pass (gain 1 − 1e-7 at 0.8 Hz; odd padding keeps linear
+    trends), away from the ends; recorded in the provenance, before the resampling."""
+    t = np.arange(600) / FS
+    swing = 0.5 * (1.0 - np.cos(2 * np.pi * F_SWING * t))
+    ripple = 0.02 * np.sin(2 * np.pi * 25.0 * t)
+    p = np.stack([V_X * t, 0.1 + 0 * t, 1.4 + 0 * t], axis=1)
+    path = tmp_path / "UEK_015_JJ_free_01.parquet"
+    write_trajectory(Trajectory(times=t, T_lab_humerus=make_pose(rot_x(swing + ripple), p),
+                                activity="JJ_free", side="right"), path)
+    out = tmp_path / "low.parquet"
+    code, stdout, err = _run(capsys, "motion", "convert", str(path), "--out", str(out),
+                             "--lowpass", "6", "--rate", "100", "--json")
+    assert code == 0, err
+    back = read_trajectory(out)
+    R = back.T_lab_humerus[:, :3, :3]
+    angle = np.arctan2(R[:, 2, 1], R[:, 1, 1])          # the rotation about lab x
+    inner = (back.times > 0.5) & (back.times < back.times[-1] - 0.5)
+    want = 0.5 * (1.0 - np.cos(2 * np.pi * F_SWING * back.times))
+    assert np.max(np.abs(angle - want)[inner]) < 1e-3            # ripple 0.02 rad gone
+    np.testing.assert_allclose(back.T_lab_humerus[inner, 0, 3], V_X * back.times[inner],
+                               atol=1e-4)
+    import pyarrow.parquet as pq
+
+    prov = json.loads(pq.read_schema(out).metadata[b"humrep_provenance"])
+    ops = [op["op"] for op in prov["operations"]]
+    assert ops.index("lowpass") < ops.index("resample")
+    low = prov["operations"][ops.index("lowpass")]
+    assert (low["cutoff_hz"], low["order"], low["zero_phase"]) == (6.0, 4, True)
+    assert prov["settings"]["lowpass_hz"] == 6.0
+    # a cut-off the trial's sampling cannot carry: one line naming it, nothing written
+    bad = tmp_path / "bad.parquet"
+    code, _, err = _run(capsys, "motion", "convert", str(path), "--out", str(bad),
+                        "--lowpass", "150")
+    assert code == 2 and "Nyquist" in err and len(err.strip().splitlines()) == 1
+    assert not bad.exists()

@@ -48,3 +48,46 @@ def test_dry_run_protocol_runs_headless_and_resumes_nothing_twice(tmp_path, caps
     assert all(len(store.attempts(s)) == 1 for s in steps)
     assert main(["session", "status", doc["session"], "--json"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["next"] is None
+
+
+PREPARE_ONLY = """[protocol]
+name = "prepare-only"
+robot_consent = "ask"
+trial_steps = ["prepare"]
+
+[settings.prepare]
+{table}
+
+[[trials]]
+path = "bundled:cmu_14_14"
+activity = "JJ"
+start_s = 0.0
+end_s = 3.8
+"""
+
+
+@pytest.mark.timeout(120)
+def test_the_prepare_table_low_passes_and_refuses_an_unknown_key(tmp_path, capsys):
+    """``[settings.prepare] lowpass_hz``: the prepared trial is low-passed as the study's data
+    were at capture (recorded in its provenance); a misspelt key fails the step naming the
+    table, before the trial is read."""
+    from humrep_lab.motion.io import read_provenance
+
+    good = tmp_path / "good.toml"
+    good.write_text(PREPARE_ONLY.format(table="lowpass_hz = 6.0"))
+    assert main(["run", str(good), "--sessions", str(tmp_path / "s"), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    store = SessionStore.open(doc["session"])
+    spec = load_protocol(store.protocol_path()).steps()[0]
+    path, rec = store.completed(spec)
+    ops = read_provenance(path / rec.outputs["trajectory"])["operations"]
+    low = next(op for op in ops if op["op"] == "lowpass")
+    assert low["cutoff_hz"] == 6.0
+    assert [op["op"] for op in ops].index("lowpass") < [op["op"] for op in ops].index(
+        "resample")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(PREPARE_ONLY.format(table="lowpass = 6.0"))
+    code = main(["run", str(bad), "--sessions", str(tmp_path / "b"), "--json"])
+    out = capsys.readouterr()
+    assert code != 0
+    assert "settings.prepare" in out.out + out.err and "lowpass" in out.out + out.err
