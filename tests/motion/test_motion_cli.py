@@ -196,8 +196,8 @@ def test_convert_lowpass_removes_what_the_study_s_capture_filtered(
     write_trajectory(Trajectory(times=t, T_lab_humerus=make_pose(rot_x(swing + ripple), p),
                                 activity="JJ_free", side="right"), path)
     out = tmp_path / "low.parquet"
-    code, stdout, err = _run(capsys, "motion", "convert", str(path), "--out", str(out),
-                             "--lowpass", "6", "--rate", "100", "--json")
+    code, _, err = _run(capsys, "motion", "convert", str(path), "--out", str(out),
+                        "--lowpass", "6", "--rate", "100", "--json")
     assert code == 0, err
     back = read_trajectory(out)
     R = back.T_lab_humerus[:, :3, :3]
