@@ -890,11 +890,31 @@ def _virtual_step(trial, T_R_MC: Array, desired: Desired, runs: list[Iteration],
                    dataclasses.replace(s, iterations=s.virtual_iterations,
                                        virtual_iterations=0), model,
                    verify_settings=verify_settings)
-    chosen = best_iteration(inner)
+    # a program the robot ran already would only repeat that run: not a candidate
+    fresh = [it for it in inner[1:]
+             if not any(same_program(it.program, r.program) for r in runs)]
+    chosen = best_iteration([inner[0], *fresh])
     info = {"identified": ident.as_dict(), "iterations": len(inner) - 1,
             "chosen": chosen.index, "model_goal_score": chosen.metrics["goal_score"],
-            "model_goals_met": goals_met(chosen.metrics)}
+            "model_goals_met": goals_met(chosen.metrics),
+            "already_run": len(inner) - 1 - len(fresh)}
     return chosen.program, info, ident
+
+
+SAME_PROGRAM_RAD = float(np.radians(0.01))
+"""Waypoints closer than this (rad, every joint) and segment times within
+:data:`SAME_PROGRAM_S` make the same program for :func:`same_program`: 0.01° is 0.2 mm at a
+1 m lever, below what a replay's verification resolves."""
+SAME_PROGRAM_S = 5e-4
+
+
+def same_program(a: MotionProgram, b: MotionProgram) -> bool:
+    """Whether ``a`` and ``b`` would make the same run: as many waypoints, each within
+    :data:`SAME_PROGRAM_RAD` per joint, and segment times within :data:`SAME_PROGRAM_S` s."""
+    return bool(a.q.shape == b.q.shape
+                and np.max(np.abs(a.q - b.q)) <= SAME_PROGRAM_RAD
+                and np.max(np.abs(a.durations_s - b.durations_s), initial=0.0)
+                <= SAME_PROGRAM_S)
 
 
 def best_iteration(iterations: list[Iteration]) -> Iteration:
@@ -930,6 +950,7 @@ __all__ = [
     "refine",
     "refine_step",
     "run_metrics",
+    "same_program",
     "schedule_centres",
     "score",
 ]

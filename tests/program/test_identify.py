@@ -144,3 +144,45 @@ def test_cli_refuses_negative_virtual_iterations(tmp_path, capsys):
                  "--out", str(tmp_path / "out")])
     assert code == 2
     assert "--virtual-iterations" in capsys.readouterr().err
+
+
+def test_a_program_the_robot_ran_already_is_not_run_again(setup, identified,  # noqa: F811
+                                                          monkeypatch):
+    """When the best run is still run 0 (the virtual iterations' program ran worse), the next
+    virtual step starts from the same program on the same model and would choose the same
+    program: it is excluded (``already_run``), another one or an ordinary step is run."""
+    import humrep_lab.program.identify as ident
+    from humrep_lab.program.refine import Iteration, _virtual_step, same_program
+    from humrep_lab.robot.model import m20ia
+
+    monkeypatch.setattr(ident, "identify", lambda desired, runs, **kw: identified)
+    trial, desired, mp = setup
+    s = RefineSettings(iterations=1, virtual_iterations=2)
+    t0, q0 = _run(mp)
+    run0 = Iteration(0, mp, t0, q0, {})
+    first, info1, _ = _virtual_step(trial, np.eye(4), desired, [run0], mp, s, m20ia(), None,
+                                    None)
+    assert info1["chosen"] > 0 and info1["already_run"] == 0
+    t1, q1 = _run(first)
+    runs = [run0, Iteration(1, first, t1, q1, {})]
+    second, info2, _ = _virtual_step(trial, np.eye(4), desired, runs, mp, s, m20ia(), None,
+                                     None)
+    assert info2["already_run"] >= 1
+    assert not same_program(second, first) or info2["chosen"] == 0
+
+
+def test_same_program_is_the_run_s_resolution():
+    from humrep_lab.program.motion_program import build_program
+    from humrep_lab.program.refine import SAME_PROGRAM_RAD, SAME_PROGRAM_S, same_program
+    from tests.program.test_motion_program import T_EE_H, mapped
+
+    t, q = mapped()
+    a = build_program(t, q, T_EE_H, 0.3, "A")
+    assert same_program(a, a)
+    nudged = dataclasses.replace(a, q=a.q + 0.5 * SAME_PROGRAM_RAD)
+    assert same_program(a, nudged)
+    moved = a.q.copy()
+    moved[3, 4] += 2 * SAME_PROGRAM_RAD
+    assert not same_program(a, dataclasses.replace(a, q=moved))
+    assert not same_program(a, build_program(t[::2], q[::2], T_EE_H, 0.3, "B"))
+    assert SAME_PROGRAM_S > 0
