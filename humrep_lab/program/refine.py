@@ -40,10 +40,10 @@ One step (:func:`refine_step`), all in joint space, URDF rad, seconds:
 program, and stops when every goal is met or after ``iterations`` refinements; a worse
 iteration (kinematic :func:`score`) is not built upon, and :func:`best_iteration` keeps the
 one with the lowest :func:`goal_score` (every goal, the loads' error at peak included).
-Optionally (``RefineSettings.virtual_iterations`` > 0) each robot run after the first is
+By default (``RefineSettings.virtual_iterations`` > 0) each robot run after the first is
 preceded by refinement on the controller model *identified* from the runs so far
 (``program/identify.py``): the program the identified model scores best is run instead of
-one step's.
+one step's (0: one step per run).
 """
 
 from __future__ import annotations
@@ -153,9 +153,11 @@ class RefineSettings:
     """The filter length of the learning operator: ``"identified"`` — fitted to each run
     (:func:`fit_operator_filter`, the median over the runs so far); ``"planner"`` — the planner
     model's assumption (``ControllerSettings.accel_time_s``, 96 ms). Measured on the four real
-    trials x plants 1-24 and 25-48 (bench_refine), the cells whose desired stays within the
-    plant's acceleration limits meeting every goal: "identified" 45/54 and 52/62, "planner"
-    39/54 and 47/62, each plant's true constant (an oracle) 42/54 and 53/62."""
+    trials x plants 1-24 and 25-48 (bench_refine, one learning step per run), the cells whose
+    desired stays within the plant's acceleration limits meeting every goal: "identified"
+    45/54 and 56/62, "planner" 38/54 and 52/62 (before the verification's loads were
+    differentiated on the achieved's own samples: 45/54 and 52/62, 39/54 and 47/62, each
+    plant's true constant, an oracle, 42/54 and 53/62)."""
     spacing_floor: bool = True
     """The line time bounds a segment's *spacing* (programmed time + the time the controller
     adds to every segment, learned from the run): the programmed floor is the spacing floor
@@ -407,12 +409,6 @@ class RefineState:
     the learned floor, else the initial ``min_segment_s`` (the planner's line time)."""
     filter_lengths_s: list[float] = field(default_factory=list)
     """The learning operator's filter length fitted to each run so far (s)."""
-
-    @property
-    def operator_filter_s(self) -> float | None:
-        """The filter length the next update uses: the median of the fits so far (s), None
-        before any."""
-        return float(np.median(self.filter_lengths_s)) if self.filter_lengths_s else None
     peak_times_s: tuple[float, ...] = ()
     """Recorded times (s, the desired's clock) of the desired loads' peaks (from the
     verification of the first run), where the norm-optimal update weighs the error more."""
@@ -420,6 +416,12 @@ class RefineState:
     """The desired's peak |q̈| (6,) rad/s² over the first program's frames (capability)."""
     run_peaks: list[Array] = field(default_factory=list)
     """Each run's sustained peak |q̈| (6,) rad/s² (``program/capability.py``)."""
+
+    @property
+    def operator_filter_s(self) -> float | None:
+        """The filter length the next update uses: the median of the fits so far (s), None
+        before any."""
+        return float(np.median(self.filter_lengths_s)) if self.filter_lengths_s else None
 
 
 def _merge(C: Array, excess: float, floor: float, q: Array, model: RobotModel
@@ -531,12 +533,11 @@ def fit_operator_filter(mp: MotionProgram, m: Measurement,
     (:func:`~humrep_lab.program.ilc.fit_filter_length` on the run's ITP grid, the hats at
     :func:`schedule_centres`, the measured gap)."""
     from humrep_lab.program.ilc import fit_filter_length
+    from humrep_lab.verify.signals import interp_rows
 
     if m.run_t is None or m.run_q is None:
         raise HumrepError("fit_operator_filter: the measurement holds no run")
     model = model or m20ia()
-    from humrep_lab.verify.signals import interp_rows
-
     tg = np.arange(m.run_t[0], m.run_t[-1] + 1e-9, mp.settings.itp_s)
     qg = interp_rows(m.run_t, m.run_q, tg)
     tau, _ = fit_filter_length(tg, qg, mp.q, schedule_centres(mp, m),

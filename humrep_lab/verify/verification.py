@@ -308,6 +308,13 @@ class VerificationResult:
     achieved_signals: Signals
     T_lab_humerus_desired: Array
     T_lab_humerus_achieved: Array
+    achieved_track: tuple[Array, Array]
+    """The achieved humerus on its own uniform clock, as compared: (times (K,) s on the
+    achieved clock, poses (K, 4, 4) lab frame, m) after the low-pass and any frame fit. What
+    is differentiated further (the interface loads) is differentiated here, on the achieved's
+    own samples, and only then taken at ``achieved_times``: poses interpolated between samples
+    are piecewise linear, and their second differences are artefacts of the order of the
+    acceleration itself (as the kinematic signals above are computed for the same reason)."""
     alignment: Alignment
     axes: Axes
     R_axes_lab: Array
@@ -325,13 +332,6 @@ class VerificationResult:
     record: Record | None = None
     """Every desired frame inside the achieved record (the window plus the trimmed ends), for
     plots and ``signals.parquet``; the statistics use only ``record.in_window``."""
-    achieved_track: tuple[Array, Array] | None = None
-    """The achieved humerus on its own uniform clock, as compared: (times (K,) s on the
-    achieved clock, poses (K, 4, 4) lab frame, m) after the low-pass and any frame fit. What
-    is differentiated further (the interface loads) is differentiated here, on the achieved's
-    own samples, and only then taken at ``achieved_times``: poses interpolated between samples
-    are piecewise linear, and their second differences are artefacts of the order of the
-    acceleration itself (as the kinematic signals above are computed for the same reason)."""
 
     @property
     def frames(self) -> int:
@@ -534,12 +534,13 @@ def verify(desired: Trajectory, achieved: Trajectory | AchievedJoints, *,
         activity=activity.value, times=t_d[win].copy(), achieved_times=tau.copy(),
         window_frames=(first, last + 1), desired_signals=D, achieved_signals=Aa,
         T_lab_humerus_desired=T_dw.copy(), T_lab_humerus_achieved=T_aw,
+        achieved_track=(t_a, T_a),
         alignment=Alignment(offset_s=ta.offset_s, rate=ta.rate, yaw_deg=yaw,
                             translation_m=tuple(float(v) for v in G[:3, 3]),
                             correlation=ta.correlation),
         axes=axes, R_axes_lab=A, nmae_percent=nmae, spans=spans,
         passed=passes(nmae, s.pass_metric), settings=s, notes=tuple(notes), tempo=tempo,
-        calibration_error=calibration, record=record, achieved_track=(t_a, T_a),
+        calibration_error=calibration, record=record,
         humerus_length_assumed_m=length_assumed)
 
 

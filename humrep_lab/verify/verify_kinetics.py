@@ -44,8 +44,6 @@ def verification_loads(result: VerificationResult, humerus_length: float | None
     activity = parse_activity(result.activity, strict=False)
     model = ProsthesisModel.for_activity(activity, humerus_length or DEFAULT_HUMERUS_LENGTH_M)
     desired = interface_loads(result.times, result.T_lab_humerus_desired, model)
-    if result.achieved_track is None:
-        raise ValueError("verification result without its achieved track (verify() sets it)")
     # differentiated on the achieved's own samples, then taken at the compared times
     achieved = interface_loads(*result.achieved_track, model).at(result.achieved_times)
     achieved = dataclasses.replace(achieved, times=desired.times)
