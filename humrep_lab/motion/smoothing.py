@@ -20,6 +20,8 @@ sample), and sampling must be uniform (checked, not assumed).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import signal
@@ -73,13 +75,20 @@ def gaussian_filter(x: ArrayLike, window: int) -> Array:
 
 
 def butterworth_sos(fs: float, cutoff_hz: float, order: int) -> Array:
-    """Second-order sections of a digital low-pass Butterworth filter (scipy ``butter``)."""
+    """Second-order sections of a digital low-pass Butterworth filter (scipy ``butter``),
+    designed once per (fs, cut-off, order) (the refinement filters thousands of short windows
+    with one design) and copied out."""
     if not (0 < cutoff_hz < 0.5 * fs):
         raise InputFormatError(f"cut-off {cutoff_hz:g} Hz", field="cutoff_hz",
                                expected=f"0 < cut-off < Nyquist {0.5 * fs:g} Hz")
     if int(order) != order or order < 1:
         raise InputFormatError(f"{order!r}", field="order", expected="an integer >= 1")
-    return signal.butter(int(order), cutoff_hz, btype="low", fs=fs, output="sos")
+    return _butter(float(fs), float(cutoff_hz), int(order)).copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _butter(fs: float, cutoff_hz: float, order: int) -> Array:
+    return signal.butter(order, cutoff_hz, btype="low", fs=fs, output="sos")
 
 
 def butterworth_filter(x: ArrayLike, fs: float, cutoff_hz: float, order: int = 4) -> Array:
@@ -175,12 +184,13 @@ def _check_finite(traj: Trajectory, what: str) -> None:
                 "them out", path=traj.source or None, field="T_lab_thorax")
 
 
-def _to_signals(T: Array) -> tuple[Array, Array]:
-    """First pose (4, 4) and the 6-vector signals [t, w] (N, 6) of ``inv(T0) @ T_i``.
+def _to_signals(T: Array, reference: Array | None = None) -> tuple[Array, Array]:
+    """Reference pose T0 (4, 4) (``reference``, else the first pose) and the 6-vector signals
+    [t, w] (N, 6) of ``inv(T0) @ T_i``.
 
     NaN translations (orientation-only thorax) stay NaN and do not disturb the rotation.
     """
-    T0 = T[0].copy()
+    T0 = (T[0] if reference is None else np.asarray(reference, dtype=float)).copy()
     nan_p = np.isnan(T0[:3, 3]).any()
     if nan_p:
         T0[:3, 3] = 0.0
@@ -274,8 +284,23 @@ def smooth_butterworth(traj: Trajectory, cutoff_hz: float, order: int = 4) -> Tr
     _check_finite(traj, "Butterworth filtering")
 
     def run(T: Array) -> Array:
-        T0, X = _to_signals(T)
-        return _from_signals(T0, butterworth_filter(X, 1.0 / dt, cutoff_hz, order))
+        return butterworth_poses(T, 1.0 / dt, cutoff_hz, order)
 
     thorax = None if traj.T_lab_thorax is None else run(traj.T_lab_thorax)
     return traj.replace(T_lab_humerus=run(traj.T_lab_humerus), T_lab_thorax=thorax)
+
+
+def butterworth_poses(T: ArrayLike, fs: float, cutoff_hz: float, order: int = 4,
+                      reference: ArrayLike | None = None) -> Array:
+    """:func:`butterworth_filter` of poses ``T`` (N, 4, 4), or of a batch (V, N, 4, 4) on one
+    clock (one filter call for all), sampled at ``fs`` Hz, as the 6-vector signals of
+    ``inv(T0) @ T_i`` (translation, continuous rotation vector) mapped back. ``T0`` is
+    ``reference`` (4, 4) when given, else each sequence's first pose (what
+    :func:`smooth_butterworth` does): a shared reference keeps windows of one motion in the
+    same chart."""
+    T = np.asarray(T, dtype=float)
+    batch = T.reshape((-1, *T.shape[-3:]))
+    refs, signals = zip(*(_to_signals(Tv, reference) for Tv in batch), strict=True)
+    Y = butterworth_filter(np.concatenate(signals, axis=1), fs, cutoff_hz, order)  # (N, 6·V)
+    out = np.stack([_from_signals(T0, Y[:, 6 * v:6 * v + 6]) for v, T0 in enumerate(refs)])
+    return out.reshape(T.shape)

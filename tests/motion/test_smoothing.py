@@ -9,6 +9,7 @@ from humrep_lab.errors import InputFormatError
 from humrep_lab.geometry import exp_so3, log_so3, make_pose
 from humrep_lab.motion.smoothing import (
     butterworth_filter,
+    butterworth_poses,
     continuous_rotvecs,
     gaussian_filter,
     gaussian_kernel,
@@ -195,6 +196,21 @@ def test_butterworth_trajectory_keeps_slow_motion_and_kills_noise(rng: np.random
     # white noise of 1e-3 rms keeps ~sqrt(2 * 6 / 200) of its rms below 6 Hz: about 2.4e-4
     assert rms_p < 3.5e-4 and rms_w < 3.5e-4
     np.testing.assert_array_equal(out.times, t)
+
+
+def test_a_batch_of_pose_sequences_filters_as_each_one_alone(rng: np.random.Generator) -> None:
+    n = 300
+    t = np.arange(n) / FS
+    seqs = np.stack([make_pose(exp_so3(rng.uniform(-1, 1, 3) * np.sin(2 * np.pi * f * t)[:, None]),
+                               0.1 * np.sin(2 * np.pi * f * t)[:, None] * rng.normal(size=3))
+                     for f in (0.5, 1.0, 2.0)])
+    batch = butterworth_poses(seqs, FS, 6.0, 4)
+    for T, got in zip(seqs, batch, strict=True):
+        want = smooth_butterworth(Trajectory(times=t, T_lab_humerus=T), 6.0, 4).T_lab_humerus
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    # the first pose is the default reference: given explicitly, the same result
+    np.testing.assert_allclose(butterworth_poses(seqs[0], FS, 6.0, 4, reference=seqs[0, 0]),
+                               batch[0], rtol=0, atol=1e-12)
 
 
 def test_nan_frames_are_refused_with_their_indices(rng: np.random.Generator) -> None:
