@@ -125,15 +125,13 @@ def fit_filter_length(t: ArrayLike, q: ArrayLike, waypoints: ArrayLike, pass_tim
     return float(taus[k] + shift * (taus[k + 1] - taus[k])), float(res[k])
 
 
-def learning_matrix(blocks: Sequence[tuple[Array, Array]], free: NDArray[np.bool_],
-                    lam: float = 0.0, mu: float = 0.0) -> Array:
-    """The learning map ``L`` (K, R) of :func:`norm_optimal_step` for ``blocks`` of
-    (operator G_b (R_b, K), row weights W_b (R_b,)), R = Σ R_b: ``Δ = L @ vstack(E_b)``;
-    rows of fixed waypoints (``~free``) are 0."""
+def _normal_matrix(blocks: Sequence[tuple[Array, Array]], free: NDArray[np.bool_], lam: float,
+                   mu: float) -> tuple[Array, NDArray[np.intp]]:
+    """``A = Σ_b G_bᵀ W_b G_b + λ s I + μ s DᵀD`` over the free waypoints (|f|, |f|) and their
+    positions ``f``, for ``blocks`` of (G_b (R_b, K), W_b (R_b,)); ``s`` the mean diagonal of
+    the first term (module docstring)."""
     free = np.asarray(free, dtype=bool)
     K = len(free)
-    if not free.any():
-        return np.zeros((K, sum(len(w) for _, w in blocks)))
     H = np.zeros((K, K))
     for G, w in blocks:
         if G.shape != (len(w), K):
@@ -142,27 +140,61 @@ def learning_matrix(blocks: Sequence[tuple[Array, Array]], free: NDArray[np.bool
         H += G.T @ (w[:, None] * G)
     f = np.flatnonzero(free)
     Hf = H[np.ix_(f, f)]
-    scale = float(np.mean(np.diag(Hf))) or 1.0
+    scale = float(np.mean(np.diag(Hf))) if len(f) else 1.0
+    scale = scale or 1.0
     A = Hf + lam * scale * np.eye(len(f))
     if mu > 0 and len(f) > 1:
         # differences between consecutive free waypoints (the fixed ends do not move)
         Df = np.diff(np.eye(len(f)), axis=0)
         A += mu * scale * Df.T @ Df
-    rhs = np.hstack([G[:, f].T * w[None, :] for G, w in blocks])     # (|f|, R)
-    L = np.zeros((K, rhs.shape[1]))
-    L[f] = np.linalg.solve(A, rhs)
+    return A, f
+
+
+def learning_matrix(blocks: Sequence[tuple[Array, Array]], free: NDArray[np.bool_],
+                    lam: float = 0.0, mu: float = 0.0) -> Array:
+    """The learning map ``L`` (K, R) of :func:`norm_optimal_step` for ``blocks`` of
+    (operator G_b (R_b, K), row weights W_b (R_b,)), R = Σ R_b: ``Δ = L @ vstack(E_b)``;
+    rows of fixed waypoints (``~free``) are 0."""
+    A, f = _normal_matrix(blocks, free, lam, mu)
+    L = np.zeros((len(free), sum(len(w) for _, w in blocks)))
+    if len(f):
+        rhs = np.hstack([G[:, f].T * w[None, :] for G, w in blocks])     # (|f|, R)
+        L[f] = np.linalg.solve(A, rhs)
     return L
 
 
 def norm_optimal_step(blocks: Sequence[tuple[Array, Array, Array]], free: NDArray[np.bool_],
-                      lam: float = 0.0, mu: float = 0.0) -> Array:
+                      lam: float = 0.0, mu: float = 0.0,
+                      coupled: tuple[Array, Array, Array] | None = None) -> Array:
     """Δ (K, J) minimising ``Σ_b ||W_b^½ (G_b Δ − E_b)||² + λ s ||Δ||² + μ s ||D Δ||²`` over
     the ``free`` waypoints (others stay 0), for ``blocks`` of (operator G_b (R_b, K), errors
     E_b (R_b, J), row weights W_b (R_b,)); ``s`` is the mean diagonal of ``Σ G_bᵀ W_b G_b``
-    over the free waypoints (module docstring)."""
-    L = learning_matrix([(G, w) for G, _, w in blocks], free, lam, mu)
+    over the free waypoints (module docstring).
+
+    ``coupled`` adds rows that mix the joints, ``Σ_p w_p (r_p − Σ_kj C_pkj Δ_kj)²``: (C (P, K,
+    J) the sensitivity of P scalars — e.g. the interface loads at each frame — to each
+    waypoint's joints, r (P,) the change each should make, w (P,) their weights). The joints
+    then no longer share one system: one (J·|f|)² solve instead of J right-hand sides."""
     E = np.vstack([np.asarray(E, dtype=float).reshape(len(w), -1) for _, E, w in blocks])
-    return L @ E
+    if coupled is None:
+        return learning_matrix([(G, w) for G, _, w in blocks], free, lam, mu) @ E
+    C, r, w = (np.asarray(x, dtype=float) for x in coupled)
+    A, f = _normal_matrix([(G, wb) for G, _, wb in blocks], free, lam, mu)
+    K, J = len(free), E.shape[1]
+    if C.shape != (len(r), K, J) or w.shape != r.shape:
+        raise HumrepError(f"norm_optimal_step: coupled rows {C.shape} do not match "
+                          f"{len(r)} residuals x {K} waypoints x {J} joints")
+    out = np.zeros((K, J))
+    if not len(f):
+        return out
+    n = len(f)
+    rhs = np.hstack([G[:, f].T * wb[None, :] for G, _, wb in blocks]) @ E      # (n, J)
+    # unknowns joint-major: x[j·n + i] = Δ[f[i], j]
+    Cf = C[:, f, :].transpose(0, 2, 1).reshape(len(r), J * n)
+    M = np.kron(np.eye(J), A) + Cf.T @ (w[:, None] * Cf)
+    b = rhs.T.reshape(-1) + Cf.T @ (w * r)
+    out[f] = np.linalg.solve(M, b).reshape(J, n).T
+    return out
 
 
 __all__ = ["FILTER_GRID_S", "fit_filter_length", "learning_matrix", "norm_optimal_step",
