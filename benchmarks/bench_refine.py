@@ -13,26 +13,27 @@ Predictions on simulated plants, not measurements.
 Each cell is refined in the same run with the defaults (``refine/...``: before every refined
 run, ``--virtual=V`` (default ``RefineSettings.virtual_iterations``, 6) refinements on the
 controller model identified from the runs so far, ``program/identify.py``; each of them and
-each refinement from a run the norm-optimal update through the planner's controller model
-with the filter length fitted to the runs, ``RefineSettings.operator_filter="identified"``,
-model inversion while the tempo is off), without the virtual iterations
-(``refine_no_virtual/...``: one learning step per run, the previous default) and with the
-earlier pointwise update (``refine_pointwise/...``: 0.7 x each waypoint's own error, pass-time
-errors while the tempo is off, no virtual iterations); ``--variants=refine,...`` picks some;
-not run by default: ``refine_planner_filter`` (no virtual iterations, the planner's assumed
-filter length in the operator: the default before the fitted one) and ``refine_virtual_d``
-(the defaults, each virtual run plus the model's residual on the best run as a
-disturbance). ``--lag-ms=L`` passes the
-plant's joints through a first-order servo lag of L ms (a structure the planner's model does
-not have). Every line also says how far the desired joint accelerations exceed the plant's joint
+each refinement from a run the norm-optimal update through the planner's controller model with
+the filter length fitted to the runs, ``RefineSettings.operator_filter="identified"``, model
+inversion while the tempo is off), without the virtual iterations (``refine_no_virtual/...``:
+one learning step per run, the previous default) and with the earlier pointwise update
+(``refine_pointwise/...``: 0.7 x each waypoint's own error, pass-time errors while the tempo
+is off, no virtual iterations); ``--variants=refine,...`` picks some; not run by default:
+``refine_planner_filter`` (no virtual iterations, the planner's assumed filter length in the
+operator: the default before the fitted one), ``refine_virtual_d`` (the defaults, each
+virtual run plus the model's residual on the best run as a disturbance) and
+``refine_virtual_joints`` (the defaults without the loads' rows in the virtual iterations'
+update, ``virtual_load_weight=0``: the default before them). ``--lag-ms=L`` passes the plant's
+joints through a first-order servo lag of L ms (a structure the planner's model does not
+have). Every line also says how far the desired joint accelerations exceed the plant's joint
 acceleration limit (v_max / the plant's filter length; ground truth, for the benchmark's
 explanation only): ``desired_peak_acceleration_over_limit`` per joint over the whole trial and
 ``at_load_peaks`` (the largest within ±50 ms of each desired load peak), and next to it
 ``capability_estimate``: what the refiner estimated from the runs alone
 (``program/capability.py``: per joint desired peak / estimated capability, which joints it
-found acceleration-limited, the slow-down it recommends, and the estimate over the truth).
-For a ``refine`` cell with a recommendation, a ``refine_slowed/...`` line: the trial slowed
-by that F, refined at most 3 times (does it then meet every goal?).
+found acceleration-limited, the slow-down it recommends, and the estimate over the truth). For
+a ``refine`` cell with a recommendation, a ``refine_slowed/...`` line: the trial slowed by
+that F, refined at most 3 times (does it then meet every goal?).
 
 ``--raw`` keeps the trials as they are (Gaussian smoothing only); by default they are first
 low-passed as the study's desired data were at capture (AADL: 4th-order Butterworth, 6 Hz, §2.1)
@@ -191,7 +192,10 @@ def main() -> None:
                                                        operator_filter="planner",
                                                        virtual_iterations=0),
                     "refine_virtual_d": RefineSettings(iterations=3, virtual_iterations=virtual,
-                                                       virtual_disturbance=True)}
+                                                       virtual_disturbance=True),
+                    "refine_virtual_joints": RefineSettings(iterations=3,
+                                                            virtual_iterations=virtual,
+                                                            virtual_load_weight=0.0)}
         variants = {k: v for k, v in variants.items() if k in wanted}
         for seed, (label, settings) in ((s, v) for s in seeds for v in variants.items()):
             plant = random_plant(seed).controller_settings()

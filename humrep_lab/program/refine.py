@@ -51,6 +51,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -61,11 +62,16 @@ from humrep_lab.program.motion_program import (
     ProgramSettings,
     time_program,
 )
-from humrep_lab.program.refine_defaults import VIRTUAL_ITERATIONS
+from humrep_lab.program.refine_defaults import VIRTUAL_ITERATIONS, VIRTUAL_LOAD_WEIGHT
 from humrep_lab.robot.kinematics import fk
 from humrep_lab.robot.limits import clip_to_position_limits, velocity_utilisation
 from humrep_lab.robot.model import RobotModel, m20ia
 from humrep_lab.verify.metrics import LOAD_GOAL_PERCENT
+
+if TYPE_CHECKING:
+    from humrep_lab.program.load_learning import LoadTarget
+    from humrep_lab.verify.kinetics import Loads, ProsthesisModel
+    from humrep_lab.verify.verification import VerificationResult
 
 Array = NDArray[np.float64]
 
@@ -176,11 +182,26 @@ class RefineSettings:
     iteration a model prediction, no robot); the program the model scores best is run. 0: off
     (each run's program comes from one :func:`refine_step` on the best run). Why 6 by
     default: :data:`~humrep_lab.program.refine_defaults.VIRTUAL_ITERATIONS`."""
+    ilc_load_weight: float = 0.0
+    """Weight of the interface loads' error on every compared frame as rows of the
+    norm-optimal update after a robot run (``program/load_learning.py``; each load over its
+    goal × span, the peaks' bumps as the joints'); 0: joint errors only. Measured on the four
+    real trials x plants 1-24 and 25-48 with one learning step per run (and a first, less
+    exact operator window), 3 met every goal within limits in 41/54 and 55/62 cells against
+    45/54 and 56/62 for 0: after a robot run the operator is the planner model's, and the
+    timing update corrects the same lateness."""
+    virtual_load_weight: float = VIRTUAL_LOAD_WEIGHT
+    """``ilc_load_weight`` of the virtual iterations, where the run is the identified model's
+    and so is the operator. Why this default:
+    :data:`~humrep_lab.program.refine_defaults.VIRTUAL_LOAD_WEIGHT`."""
     virtual_disturbance: bool = False
     """Add the identified model's residual on the best run (run − model, on the model's clock)
     to every virtual run: what the model does not explain, taken as repeatable."""
 
     def __post_init__(self) -> None:
+        if not (self.ilc_load_weight >= 0 and self.virtual_load_weight >= 0):
+            raise HumrepError(f"ilc_load_weight and virtual_load_weight: expected >= 0, got "
+                              f"{self.ilc_load_weight}, {self.virtual_load_weight}")
         if self.iterations < 0 or self.virtual_iterations < 0:
             raise HumrepError(f"iterations and virtual_iterations: expected >= 0, got "
                               f"{self.iterations}, {self.virtual_iterations}")
@@ -409,6 +430,9 @@ class RefineState:
     the learned floor, else the initial ``min_segment_s`` (the planner's line time)."""
     filter_lengths_s: list[float] = field(default_factory=list)
     """The learning operator's filter length fitted to each run so far (s)."""
+    load_target: LoadTarget | None = None
+    """The desired loads and the verification's load pipeline (``program/load_learning.py``),
+    set from the first run when the update has load rows (``ilc_load_weight`` > 0)."""
     peak_times_s: tuple[float, ...] = ()
     """Recorded times (s, the desired's clock) of the desired loads' peaks (from the
     verification of the first run), where the norm-optimal update weighs the error more."""
@@ -481,7 +505,7 @@ def refine_step(desired: Desired, mp: MotionProgram, m: Measurement, state: Refi
     if timed and s.path_update == "norm_optimal" and m.run_t is not None:
         kind = "norm_optimal"
         step = norm_optimal_path(desired, mp, m, s, planner=operator_settings(state, s),
-                                 peak_times_s=state.peak_times_s)
+                                 peak_times_s=state.peak_times_s, load_target=state.load_target)
     elif not timed and s.untimed_path == "planner" and (s.inverse_always or not state.history):
         kind = "planner_inverse"
         step = norm_optimal_path(desired, mp, None,
@@ -568,7 +592,8 @@ def operator_settings(state: RefineState, settings: RefineSettings):
 
 def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None,
                       settings: RefineSettings = RefineSettings(),
-                      planner=None, peak_times_s: tuple[float, ...] = ()) -> Array:
+                      planner=None, peak_times_s: tuple[float, ...] = (),
+                      load_target: LoadTarget | None = None) -> Array:
     """Waypoint change (K, 6) rad of the norm-optimal update (``program/ilc.py``): the error
     ``desired − achieved`` of every mapped frame the program covers, on the verification's
     time base (recorded time + the run's delay), in joint position, velocity and acceleration
@@ -603,6 +628,7 @@ def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None
     a, b = schedule_at(t_rec + offset, tau, gap)
     phi = waypoint_basis(tg, a, b, tau)
     qg = interp_rows(run_t, m.run_q, tg) if m is not None else phi @ mp.q
+    q_run, phi_run = qg, phi
     if s.ilc_lowpass_hz is not None:
         qg = butterworth_filter(qg, 1.0 / itp, s.ilc_lowpass_hz, 4)
         phi = butterworth_filter(phi, 1.0 / itp, s.ilc_lowpass_hz, 4)
@@ -619,10 +645,7 @@ def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None
         E.append(np.gradient(E[-1], u, axis=0))
         D.append(np.gradient(D[-1], u, axis=0))
     goals = (GOALS_PERCENT["pose"], GOALS_PERCENT["velocity"], GOALS_PERCENT["acceleration"])
-    frame_w = np.ones(len(u))
-    for tp in peak_times_s:
-        frame_w += s.ilc_peak_weight * np.exp(-0.5 * ((u - (tp - mp.times[0]))
-                                                      / s.ilc_peak_width_s) ** 2)
+    frame_w = peak_weights(u + mp.times[0], peak_times_s, s)
     blocks = []
     for r in range(3):
         scale = float(np.sqrt(np.mean((D[r] - D[r].mean(axis=0)) ** 2))) * goals[r] / 100.0
@@ -631,8 +654,26 @@ def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None
             blocks.append((G[r], E[r], wr * frame_w))
     free = np.ones(len(mp.q), dtype=bool)
     free[[0, -1]] = False
-    delta = norm_optimal_step(blocks, free, s.ilc_lambda, s.ilc_mu)
+    coupled = None
+    if m is not None and load_target is not None and s.ilc_load_weight > 0:
+        from humrep_lab.program.load_learning import load_rows
+
+        # the loads as verification computes them: on the run before the ILC's own low-pass
+        coupled = load_rows(load_target, tg, q_run, phi_run, offset - mp.times[0], free,
+                            peak_weights(load_target.times, peak_times_s, s),
+                            s.ilc_load_weight, LOAD_GOAL_PERCENT)
+    delta = norm_optimal_step(blocks, free, s.ilc_lambda, s.ilc_mu, coupled)
     return np.clip(s.ilc_gain * delta, -s.ilc_max_step_rad, s.ilc_max_step_rad)
+
+
+def peak_weights(times: Array, peak_times_s: tuple[float, ...], s: RefineSettings) -> Array:
+    """The norm-optimal update's weight of each frame at recorded ``times`` (s): 1 plus a
+    Gaussian bump (height ``ilc_peak_weight``, width ``ilc_peak_width_s``) at each desired
+    load peak ``peak_times_s`` (the same clock)."""
+    w = np.ones(len(times))
+    for tp in peak_times_s:
+        w += s.ilc_peak_weight * np.exp(-0.5 * ((times - tp) / s.ilc_peak_width_s) ** 2)
+    return w
 
 
 def program_from_tp(program, desired: Desired, name: str | None = None,
@@ -709,17 +750,40 @@ def goals_met(metrics: dict) -> bool:
                         for v in metrics["loads"].values()))
 
 
-def run_metrics(trial, mapping_T_R_MC: Array, desired: Desired, mp: MotionProgram,
-                run_t: Array, run_q: Array, m: Measurement, verify_settings=None) -> dict:
-    """The study's metrics of one run: nMAE (magnitude of the difference, %) per variable from
-    the strict verification, its tempo error, the replay duration error (%) from the pass
-    times, and the interface loads (nMAE, error at peak, error of the peak, %)."""
+@dataclass(frozen=True, eq=False)
+class VerifiedRun:
+    """One run's strict verification and its interface loads (``verify_kinetics``): the
+    result, the prosthesis model, the desired and achieved loads (desired clock) and their
+    errors per load."""
+
+    result: VerificationResult
+    prosthesis: ProsthesisModel
+    desired_loads: Loads
+    achieved_loads: Loads
+    load_errors: dict
+
+
+def verify_run(trial, mapping_T_R_MC: Array, desired: Desired, run_t: Array, run_q: Array,
+               verify_settings=None, model: RobotModel | None = None) -> VerifiedRun:
+    """Verify a run (``run_t`` (M,) s, ``run_q`` (M, 6) URDF rad) against the trial, strictly
+    (the mapping's ``T_R_MC`` known, the run's clock known), and compute its loads."""
     from humrep_lab.verify.verification import AchievedJoints, VerifySettings, verify
     from humrep_lab.verify.verify_kinetics import verification_loads
 
     res = verify(trial, AchievedJoints(run_t, run_q, mapping_T_R_MC, desired.T_EE_H),
-                 settings=verify_settings or VerifySettings())
-    _, d_loads, a_loads, errs = verification_loads(res, desired.humerus_length)
+                 settings=verify_settings or VerifySettings(), model=model)
+    return VerifiedRun(res, *verification_loads(res, desired.humerus_length))
+
+
+def run_metrics(trial, mapping_T_R_MC: Array, desired: Desired, mp: MotionProgram,
+                run_t: Array, run_q: Array, m: Measurement, verify_settings=None,
+                verified: VerifiedRun | None = None) -> dict:
+    """The study's metrics of one run: nMAE (magnitude of the difference, %) per variable from
+    the strict verification, its tempo error, the replay duration error (%) from the pass
+    times, and the interface loads (nMAE, error at peak, error of the peak, %). ``verified``:
+    the run's :func:`verify_run` when the caller has it."""
+    v = verified or verify_run(trial, mapping_T_R_MC, desired, run_t, run_q, verify_settings)
+    res, d_loads, a_loads, errs = v.result, v.desired_loads, v.achieved_loads, v.load_errors
     loads = {}
     for name in ("axial_force", "bending_moment", "torsional_moment"):
         dp = float(np.max(np.abs(d_loads.scalar(name))))
@@ -819,11 +883,19 @@ def assess_run(trial, T_R_MC: Array, desired: Desired, mp: MotionProgram, run_t:
 
     model = model or m20ia()
     m = measure(desired, mp, run_t, run_q, settings, model)
-    metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, verify_settings)
+    verified = verify_run(trial, T_R_MC, desired, run_t, run_q, verify_settings, model)
+    metrics = run_metrics(trial, T_R_MC, desired, mp, run_t, run_q, m, verified=verified)
     metrics["learned_min_segment_ms"] = round(state.min_segment_s * 1e3, 2)
     metrics.update(observe_run(state, mp, m, settings, model))
     if not state.peak_times_s:
         state.peak_times_s = tuple(v["peak_time_s"] for v in metrics["loads"].values())
+    if state.load_target is None and settings.ilc_load_weight > 0:
+        from humrep_lab.program.load_learning import LoadTarget
+
+        v = verified
+        state.load_target = LoadTarget.from_verification(
+            v.result, v.prosthesis, v.desired_loads, v.load_errors, T_R_MC, desired.T_EE_H,
+            model)
     # verification maps desired time t to run time offset + t; mp.times[0] is 0 on the
     # refinement's recorded time base
     m = dataclasses.replace(m, compared_offset_s=metrics["alignment_offset_s"]
@@ -889,7 +961,8 @@ def _virtual_step(trial, T_R_MC: Array, desired: Desired, runs: list[Iteration],
 
     inner = refine(trial, T_R_MC, desired, start, execute,
                    dataclasses.replace(s, iterations=s.virtual_iterations,
-                                       virtual_iterations=0), model,
+                                       virtual_iterations=0,
+                                       ilc_load_weight=s.virtual_load_weight), model,
                    verify_settings=verify_settings)
     # a program the robot ran already would only repeat that run: not a candidate
     fresh = [it for it in inner[1:]

@@ -9,3 +9,12 @@ the 116 cells whose desired stays within the plant's acceleration limits and 143
 all, against 101 and 129 without, 131 of those 143 after the first refinement (58 of 129
 without): fewer robot runs, i.e. fewer load cycles on the specimen, for 5-6 s of computation
 per cell (median; at most 26 s)."""
+
+VIRTUAL_LOAD_WEIGHT = 3.0
+"""Weight of the interface loads' error as rows of the virtual iterations' update
+(``RefineSettings.virtual_load_weight``; ``program/load_learning.py``): on the identified
+model the operator is exact and a run costs nothing, so the loads' goal can be learnt there
+directly. Same benchmark (2026-12-18): 109 of 116 within limits and 146 of 192 in all, 133 of
+them after the first refinement, against 108, 143 and 131 with 0; the worst load's error at
+peak of the kept run 5.9 % against 6.2 % (median over the cells within limits). The cost:
+26 % more computation in all (median per cell unchanged, 5.7 s; at most 52 s against 26)."""
