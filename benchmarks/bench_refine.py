@@ -70,7 +70,7 @@ from humrep_lab.motion.activities import parse_activity
 from humrep_lab.motion.prepare import LOWPASS_ORDER
 from humrep_lab.motion.settings import STUDY_LOWPASS_HZ
 from humrep_lab.motion.smoothing import smooth_butterworth, smooth_gaussian
-from humrep_lab.program.motion_program import build_program, to_tp
+from humrep_lab.program.motion_program import ProgramSettings, build_program, to_tp
 from humrep_lab.program.refine import Desired, RefineSettings, best_iteration, goals_met, refine
 from humrep_lab.robot.conventions import urdf_to_fanuc
 from humrep_lab.robot.model import m20ia
@@ -157,6 +157,18 @@ def _slowed(name, traj, r, length, F, execute, seed, raw) -> None:
                                                for k, v in best["loads"].items()}})
 
 
+def initial_program(times, q, T_EE_H, length: float, waypoints: str):
+    """The program refinement starts from, as ``humrep program --waypoints W`` makes it:
+    ``auto`` the candidate whose predicted replay scores best (``program/choose.py``),
+    ``nonuniform`` the reference's subsampling with the line time, ``uniform``."""
+    if waypoints == "auto":
+        from humrep_lab.program.choose import choose_waypoints
+
+        return choose_waypoints(times, q, T_EE_H, length, "BENCH")[0]
+    return build_program(times, q, T_EE_H, length, "BENCH",
+                         ProgramSettings(uniform=waypoints == "uniform"))
+
+
 def main() -> None:
     args = [a for a in sys.argv[1:] if not a.startswith("--")]
     raw = "--raw" in sys.argv[1:]
@@ -164,6 +176,9 @@ def main() -> None:
     wanted = _option("--variants", "refine,refine_no_virtual,refine_pointwise").split(",")
     lag_s = float(_option("--lag-ms", "0")) / 1e3   # servo lag on the plant (benchmark only)
     virtual = int(_option("--virtual", str(RefineSettings().virtual_iterations)))
+    waypoints = _option("--waypoints", "nonuniform")
+    if waypoints not in ("auto", "nonuniform", "uniform"):
+        raise SystemExit(f"--waypoints: expected auto, nonuniform or uniform, got {waypoints!r}")
     tally: dict[str, list[dict]] = {}
     for name in bench_mapping.TRIALS:
         traj, r = prepare(name, raw)
@@ -203,7 +218,7 @@ def main() -> None:
             execute = plant_execute(plant, lag_s)
 
             t0 = time.perf_counter()
-            mp = build_program(r.times, r.q, r.T_EE_H, length, "BENCH")
+            mp = initial_program(r.times, r.q, r.T_EE_H, length, waypoints)
             its = refine(traj, r.T_R_MC, desired, mp, execute, settings)
             seconds_ = time.perf_counter() - t0
             met = [it.index for it in its if goals_met(it.metrics)]
@@ -217,7 +232,7 @@ def main() -> None:
             fitted = its[-1].metrics.get("operator_filter_ms")
             emit(f"{label}/{name}/plant{seed}", len(traj), seconds_,
                  prefilter_hz=None if raw else 6.0, servo_lag_ms=lag_s * 1e3,
-                 plant=random_plant(seed).as_dict(),
+                 waypoints=waypoints, plant=random_plant(seed).as_dict(),
                  desired_peak_acceleration_over_limit={
                      "all": [round(float(x), 3) for x in np.abs(qdd).max(axis=0) / limit],
                      "at_load_peaks": [round(float(x), 3)

@@ -20,8 +20,15 @@ linearisation the joint rows make, carried through the loads. A waypoint moves t
 near its segment, so each column is computed on a window of the run around it.
 
 Where it is used: in the virtual iterations (``RefineSettings.virtual_load_weight``), where
-the run is the identified model's and the operator is exact; measured on robot runs, where
-the operator is the planner's, it did worse (README, refinement).
+the run is the identified model's and the joints' operator (the planner's basis with the
+filter length fitted to the runs) is close to it; after robot runs, where the operator is
+further from the plant, it did worse (README, refinement).
+
+The loads are computed on the uniform grid the update works on (the ITP period; a model's
+runs are on it, a robot's joint stream is resampled onto it), verification on the run's own
+samples: the same when the run is uniform on that period. Like the joints' rows, the rows
+compare at the verification's offset and ignore a clock-drift rate it may fit (≤ 0.05 %,
+≤ 2.5 ms over a 5 s trial).
 
 Units: s, URDF rad; loads in N and N·m. Nothing here reads a plant.
 """
@@ -127,7 +134,8 @@ def load_operator(pipe: LoadPipeline, t: Array, q: Array, phi: Array, tau: Array
     Each column is a forward difference of step ``h`` (rad), computed on the run's window
     ``margin_s`` around the waypoint's support (in the run's chart: the low-pass relative to
     the run's first pose, as on the whole run) for the frames at least ``edge_s`` inside the
-    window (where the window's own filter edges have decayed); beyond them the column is 0.
+    window (where the window's own filter edges have decayed; up to the run's ends where the
+    window reaches them); beyond them the column is 0.
     On a synthetic run, 0.5 s and 0.15 s keep every column within 2 % of the whole run's
     difference (``tests/program/test_load_learning.py``); the response of an 8 Hz low-pass
     and the three-point derivatives to a waypoint reach about 0.3 s past its support."""
@@ -142,7 +150,10 @@ def load_operator(pipe: LoadPipeline, t: Array, q: Array, phi: Array, tau: Array
             continue
         lo, hi = t[on[0]] - margin_s, t[on[-1]] + margin_s
         win = (t >= lo) & (t <= hi)
-        rows = np.flatnonzero((tau >= max(lo, t[0]) + edge_s) & (tau <= min(hi, t[-1]) - edge_s))
+        # the window's own edges are artefacts; where it ends with the run, it is the run's
+        first = lo + edge_s if lo > t[0] else t[0]
+        last = hi - edge_s if hi < t[-1] else t[-1]
+        rows = np.flatnonzero((tau >= first) & (tau <= last))
         if len(rows) == 0 or win.sum() < 20:
             continue
         Q = q[win][None] + steps[:, None, :] * phi[win, k][None, :, None]    # (7, Mw, 6)

@@ -658,7 +658,8 @@ def norm_optimal_path(desired: Desired, mp: MotionProgram, m: Measurement | None
     if m is not None and load_target is not None and s.ilc_load_weight > 0:
         from humrep_lab.program.load_learning import load_rows
 
-        # the loads as verification computes them: on the run before the ILC's own low-pass
+        # the loads as verification computes them (on the uniform grid), before the ILC's
+        # own low-pass
         coupled = load_rows(load_target, tg, q_run, phi_run, offset - mp.times[0], free,
                             peak_weights(load_target.times, peak_times_s, s),
                             s.ilc_load_weight, LOAD_GOAL_PERCENT)

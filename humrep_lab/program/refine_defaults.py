@@ -13,8 +13,9 @@ per cell (median; at most 26 s)."""
 VIRTUAL_LOAD_WEIGHT = 3.0
 """Weight of the interface loads' error as rows of the virtual iterations' update
 (``RefineSettings.virtual_load_weight``; ``program/load_learning.py``): on the identified
-model the operator is exact and a run costs nothing, so the loads' goal can be learnt there
-directly. Same benchmark (2026-12-18): 109 of 116 within limits and 146 of 192 in all, 133 of
-them after the first refinement, against 108, 143 and 131 with 0; the worst load's error at
-peak of the kept run 5.9 % against 6.2 % (median over the cells within limits). The cost:
-26 % more computation in all (median per cell unchanged, 5.7 s; at most 52 s against 26)."""
+model the operator is close to the "plant" and a run costs nothing, so the loads' goal can be
+learnt there directly. Same benchmark (2026-12-18): 109 of 116 within limits and 146 of 192 in
+all, 133 of them after the first refinement, against 108, 143 and 131 with 0; the worst load's
+error at peak of the kept run 5.9 % against 6.2 % (median over the cells within limits). The
+cost: 26 % more computation in all (median per cell unchanged, 5.7 s; at most 52 s against
+26)."""

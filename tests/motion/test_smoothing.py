@@ -213,6 +213,15 @@ def test_a_batch_of_pose_sequences_filters_as_each_one_alone(rng: np.random.Gene
                                batch[0], rtol=0, atol=1e-12)
 
 
+def test_the_filter_design_is_not_shared_with_its_callers() -> None:
+    from humrep_lab.motion.smoothing import butterworth_sos
+
+    first = butterworth_sos(FS, 6.0, 4)
+    want = first.copy()
+    first[:] = 0.0                     # a caller spoiling its copy does not spoil the next
+    np.testing.assert_array_equal(butterworth_sos(FS, 6.0, 4), want)
+
+
 def test_nan_frames_are_refused_with_their_indices(rng: np.random.Generator) -> None:
     tr, _, _ = _linear(rng, n=60)
     T = tr.T_lab_humerus.copy()

@@ -39,7 +39,12 @@ def _dense_reference(blocks, free, lam, mu, C, r, w):
             A[:, j * n:(j + 1) * n] = np.sqrt(g * s) * M
             rows.append(A)
             rhs.append(np.zeros(len(M)))
-    rows.append(np.sqrt(w)[:, None] * C[:, f, :].transpose(0, 2, 1).reshape(len(r), -1))
+    A = np.zeros((len(r), n * J))                  # unknown j·n + i is Δ[f[i], j]
+    for p in range(len(r)):
+        for j in range(J):
+            for i, k in enumerate(f):
+                A[p, j * n + i] = np.sqrt(w[p]) * C[p, k, j]
+    rows.append(A)
     rhs.append(np.sqrt(w) * r)
     x = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
     out = np.zeros((K, J))
@@ -159,3 +164,39 @@ def test_a_step_with_load_rows_lowers_every_loads_error_the_joint_rows_leave(run
         nmae[w] = np.array([v2.load_errors[n]["mae_pct"] for n in LOAD_NAMES])
     # measured 0.65-0.76 of the joints-only step's: the rows act on what they weigh
     assert np.all(nmae[3.0] < 0.9 * nmae[0.0]), nmae
+
+
+def test_the_rows_compare_the_frames_verification_compares_on_a_shifted_clock(run):
+    """The residuals the update starts from are verification's own load errors, frame by
+    frame, also when the trial's clock does not start at 0 (the shift between recorded and
+    run time)."""
+    from humrep_lab.program.ilc import schedule_at
+    from humrep_lab.program.load_learning import load_rows
+    from humrep_lab.program.refine import RefineSettings, RefineState, assess_run
+
+    trial, desired, mp, r, _v, _target = run
+    shift = 1.7
+    trial = trial.replace(times=trial.times + shift)
+    desired = Desired(times=desired.times + shift, q=desired.q, T_EE_H=T_EE_H,
+                      humerus_length=desired.humerus_length)
+    mp = build_program(desired.times, desired.q, T_EE_H, desired.humerus_length, "LOADS_TEST")
+    assert mp.times[0] == pytest.approx(shift)
+    s = RefineSettings(ilc_load_weight=1.0, virtual_iterations=0)
+    state = RefineState(min_segment_s=0.024)
+    _, m = assess_run(trial, np.eye(4), desired, mp, r.times, r.q, state, s)
+    target = state.load_target
+    v = verify_run(trial, np.eye(4), desired, r.times, r.q)
+    # as norm_optimal_path passes them: the run on its uniform grid, the verification's delay
+    a, b = schedule_at(mp.times - mp.times[0] + m.compared_offset_s, 0.096)
+    phi = waypoint_basis(r.times, a, b, 0.096)
+    free = np.zeros(len(mp.q), dtype=bool)
+    _, resid, _ = load_rows(target, r.times, r.q, phi, m.compared_offset_s - mp.times[0],
+                            free, np.ones(len(target.times)), 1.0, 10.0)
+    t_run = target.times + m.compared_offset_s - mp.times[0]
+    inside = (t_run >= r.times[0] + 0.1) & (t_run <= r.times[-1] - 0.1)
+    want = np.stack([v.desired_loads.scalar(n) - v.achieved_loads.scalar(n)
+                     for n in LOAD_NAMES], axis=1)[inside]
+    # the verification's offset is recorded to 1 µs: a load changes by less than 1e-4 of its
+    # span in that time
+    np.testing.assert_allclose(resid.reshape(-1, 3), want, rtol=0,
+                               atol=1e-4 * target.spans.max())
