@@ -12,7 +12,7 @@ from humrep_lab import __version__
 from humrep_lab.cliargs import number
 from humrep_lab.errors import InputFormatError
 from humrep_lab.motion.settings import DEFAULT_HUMERUS_LENGTH_M
-from humrep_lab.program.refine_defaults import VIRTUAL_ITERATIONS
+from humrep_lab.program.refine_defaults import VIRTUAL_ITERATIONS, VIRTUAL_LOAD_WEIGHT
 
 _fraction = number(float, minimum=0, inclusive=False, maximum=1, what="a fraction in (0, 1]")
 _cnt = number(int, minimum=0, maximum=100, what="a CNT value 0..100")
@@ -465,6 +465,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "identify the controller model's constants from the runs so far and "
                         f"refine up to V times on that model (default {VIRTUAL_ITERATIONS}; "
                         "0: off, one learning step per run)")
+    r.add_argument("--virtual-load-weight", type=float, default=VIRTUAL_LOAD_WEIGHT,
+                   metavar="W",
+                   help="weight of the interface loads' error in the virtual iterations' "
+                        f"update (default {VIRTUAL_LOAD_WEIGHT:g}; 0: joint errors only)")
     r.add_argument("--json", action="store_true", help="one JSON line")
     p.add_argument("--cell", metavar="CELL.toml", default=None,
                    help="program check: the robot cell for the clearance checks (default: "

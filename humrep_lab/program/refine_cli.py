@@ -115,11 +115,15 @@ def run_refine(args: argparse.Namespace) -> int:
     if args.virtual_iterations < 0:
         raise InputFormatError(f"{args.virtual_iterations}", field="--virtual-iterations",
                                expected=">= 0")
+    if not args.virtual_load_weight >= 0:
+        raise InputFormatError(f"{args.virtual_load_weight}", field="--virtual-load-weight",
+                               expected=">= 0")
     out = Path(args.out)
     trial, T_R_MC, desired, mp = load_inputs(Path(args.desired), Path(args.mapping),
                                              Path(args.program))
     settings = RefineSettings(iterations=args.iterations,
-                              virtual_iterations=args.virtual_iterations)
+                              virtual_iterations=args.virtual_iterations,
+                              virtual_load_weight=args.virtual_load_weight)
     from humrep_lab.verify.verification import settings_for_trial
 
     vsettings = settings_for_trial(Path(args.desired), trial)   # the trial's own trim

@@ -502,7 +502,7 @@ def _verify_capture(capture: Path, out: Path, report: bool = False) -> dict[str,
     return {"all_pass": bool(result.all_passed), "doc": doc}
 
 
-REFINE_KEYS = ("iterations", "operator_filter", "virtual_iterations")
+REFINE_KEYS = ("iterations", "operator_filter", "virtual_iterations", "virtual_load_weight")
 """The ``[settings.refine]`` keys: :class:`~humrep_lab.program.refine.RefineSettings` fields."""
 
 
@@ -519,6 +519,10 @@ def refine_settings(table) -> object:
                for k in ("iterations", "virtual_iterations") if k in chosen):
         raise InputFormatError(f"{chosen}", field="settings.refine",
                                expected="iterations and virtual_iterations whole numbers")
+    w = chosen.get("virtual_load_weight", 0.0)
+    if isinstance(w, bool) or not isinstance(w, int | float):
+        raise InputFormatError(f"virtual_load_weight = {w!r}", field="settings.refine",
+                               expected="virtual_load_weight a number >= 0")
     try:
         return RefineSettings(**chosen)
     except HumrepError as exc:
@@ -529,10 +533,11 @@ def refine_step(ctx: StepContext) -> StepOutcome:
     """Correct segment times and waypoints from the robot's own runs (iterative learning): each
     iteration is uploaded under its own name, run while recording, and measured from the
     controller's joint stream; stops when the study's goals are met or after ``iterations``
-    (``[settings.refine]``, default 2; also ``operator_filter`` and ``virtual_iterations``, the
-    :class:`~humrep_lab.program.refine.RefineSettings` fields: model iterations on the model
-    identified from the runs before each robot run, fewer runs on the specimen for more
-    compute). Skipped when the last verification met every goal."""
+    (``[settings.refine]``, default 2; also ``operator_filter``, ``virtual_iterations`` and
+    ``virtual_load_weight``, the :class:`~humrep_lab.program.refine.RefineSettings` fields:
+    model iterations on the model identified from the runs before each robot run, fewer runs
+    on the specimen for more compute, and the weight of the loads' error in them). Skipped
+    when the last verification met every goal."""
     import dataclasses
 
     from humrep_lab.fileio import write_json
