@@ -14,8 +14,9 @@ VIRTUAL_LOAD_WEIGHT = 3.0
 """Weight of the interface loads' error as rows of the virtual iterations' update
 (``RefineSettings.virtual_load_weight``; ``program/load_learning.py``): on the identified
 model the operator is close to the "plant" and a run costs nothing, so the loads' goal can be
-learnt there directly. Same benchmark (2026-12-18): 109 of 116 within limits and 146 of 192 in
-all, 133 of them after the first refinement, against 108, 143 and 131 with 0; the worst load's
-error at peak of the kept run 5.9 % against 6.2 % (median over the cells within limits). The
-cost: 26 % more computation in all (median per cell unchanged, 5.7 s; at most 52 s against
-26)."""
+learnt there directly. Same benchmark (2026-12-18): every goal on 109 of the 116 cells within
+limits and 146 of 192 in all, 133 of them after the first refinement, against 108, 143 and 131
+with 0; the worst load's error at peak of the kept run 5.9 % against 6.2 % (median over the
+cells within limits). The cost: 10 % more computation in all (median per cell 5.1 s against
+5.7 s; at most 35 s against 26 s). Weight 10 lost 1 cell within limits and 2 in all on the
+first 60 cells."""
