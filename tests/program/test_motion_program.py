@@ -288,6 +288,12 @@ def test_waypoints_are_chosen_by_predicted_replay(capsys, mapping_dir, tmp_path)
     # the record is the chosen program's own prediction (recomputed independently)
     again = predicted_score(t, q, mp, MODEL)
     assert again["score"] == table[choice["chosen"]]["score"]
+    # scored at its worst line time, the planner's among them
+    from humrep_lab.program.choose import LINE_TIMES_S
+    from instruments.fanuc.controller_model import ControllerSettings
+
+    assert LINE_TIMES_S[0] == ControllerSettings().min_segment_s
+    assert all(v["score"] >= v["planner_score"] for v in table.values())
     code, out, _ = run(capsys, "program", mapping_dir, "--out", tmp_path, "--name", "AUTO")
     assert code == 0 and json.loads(out)["waypoints"].startswith(choice["chosen"])
     doc = json.loads((tmp_path / "AUTO.program.json").read_text())
