@@ -212,14 +212,14 @@ def main() -> None:
                                                             virtual_iterations=virtual,
                                                             virtual_load_weight=0.0)}
         variants = {k: v for k, v in variants.items() if k in wanted}
+        start = initial_program(r.times, r.q, r.T_EE_H, length, waypoints)   # plant-free
         for seed, (label, settings) in ((s, v) for s in seeds for v in variants.items()):
             plant = random_plant(seed).controller_settings()
             limit = m20ia().limits.velocity / plant.accel_time_s   # the plant's (ground truth)
             execute = plant_execute(plant, lag_s)
 
             t0 = time.perf_counter()
-            mp = initial_program(r.times, r.q, r.T_EE_H, length, waypoints)
-            its = refine(traj, r.T_R_MC, desired, mp, execute, settings)
+            its = refine(traj, r.T_R_MC, desired, start, execute, settings)
             seconds_ = time.perf_counter() - t0
             met = [it.index for it in its if goals_met(it.metrics)]
             best = best_iteration(its)

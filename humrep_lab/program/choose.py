@@ -52,9 +52,12 @@ def predicted_score(times: Array, q: Array, mp: MotionProgram, model: RobotModel
     """Predict ``mp`` on the planner model at each line time of :data:`LINE_TIMES_S` and score
     it by the worst (module docstring); the nMAE and tempo shown are the planner's (24 ms), the
     worst line time's score is ``score`` and its line time ``worst_line_time_ms``."""
+    from humrep_lab.motion.trajectory import Trajectory
     from instruments.fanuc.controller_model import ControllerSettings
 
-    table = [_score_at(times, q, mp, model, activity, ControllerSettings(min_segment_s=line))
+    desired = Trajectory(times=times, T_lab_humerus=fk(model, q, mp.T_EE_H), activity=activity,
+                         source="mapped humerus")
+    table = [_score_at(desired, mp, model, ControllerSettings(min_segment_s=line))
              for line in LINE_TIMES_S]
     k = max(range(len(table)), key=lambda i: table[i][0])
     planner = table[0]
@@ -66,17 +69,15 @@ def predicted_score(times: Array, q: Array, mp: MotionProgram, model: RobotModel
             "path_distal_max_mm": round(mp.subsample.errors.summary()["path_distal_max_mm"], 3)}
 
 
-def _score_at(times: Array, q: Array, mp: MotionProgram, model: RobotModel, activity: str,
-              controller) -> tuple[float, str, dict, float]:
-    """(worst error/goal, which, nMAE %, tempo error %) of ``mp`` run on ``controller``."""
-    from humrep_lab.motion.trajectory import Trajectory
+def _score_at(desired, mp: MotionProgram, model: RobotModel, controller
+              ) -> tuple[float, str, dict, float]:
+    """(worst error/goal, which, nMAE %, tempo error %) of ``mp`` run on ``controller`` against
+    the mapped humerus ``desired`` (a Trajectory in the robot base)."""
     from humrep_lab.verify.metrics import GOAL_OF, GOALS_PERCENT
     from humrep_lab.verify.verification import AchievedJoints, verify
     from instruments.fanuc.controller_model import simulate
 
     run = simulate(to_tp(mp)[0], settings=controller)
-    desired = Trajectory(times=times, T_lab_humerus=fk(model, q, mp.T_EE_H), activity=activity,
-                         source="mapped humerus")
     res = verify(desired, AchievedJoints(run.times, run.q, np.eye(4), mp.T_EE_H), model=model)
     nmae = {v: round(m["magnitude_of_difference"], 3) for v, m in res.nmae_percent.items()}
     ratios = {v: x / GOALS_PERCENT[GOAL_OF[v]] for v, x in nmae.items()}
@@ -109,7 +110,8 @@ def choose_waypoints(times: Array, q: Array, T_EE_H: Array, humerus_length: floa
     reason = (f"{chosen}: predicted replay (planner model, line times "
               f"{'/'.join(f'{x * 1e3:g}' for x in LINE_TIMES_S)} ms) worst error/goal "
               f"{c['score']:.2f} ({c['limited_by']} at {c['worst_line_time_ms']:g} ms), at the "
-              f"planner's 24 ms pose nMAE {c['predicted_nmae_percent']['position']:.1f} %, "
+              f"planner's {LINE_TIMES_S[0] * 1e3:g} ms pose nMAE "
+              f"{c['predicted_nmae_percent']['position']:.1f} %, "
               f"tempo {c['predicted_tempo_error_percent']:+.2f} %; others: {others}")
     return programs[chosen], {"chosen": chosen, "reason": reason, "candidates": table}
 

@@ -140,8 +140,7 @@ def _normal_matrix(blocks: Sequence[tuple[Array, Array]], free: NDArray[np.bool_
         H += G.T @ (w[:, None] * G)
     f = np.flatnonzero(free)
     Hf = H[np.ix_(f, f)]
-    scale = float(np.mean(np.diag(Hf))) if len(f) else 1.0
-    scale = scale or 1.0
+    scale = (float(np.mean(np.diag(Hf))) if len(f) else 0.0) or 1.0
     A = Hf + lam * scale * np.eye(len(f))
     if mu > 0 and len(f) > 1:
         # differences between consecutive free waypoints (the fixed ends do not move)
